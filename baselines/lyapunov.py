@@ -1,0 +1,81 @@
+"""The paper's Lyapunov virtual-target controller (SPEC S5, paper eqs. 7, 9b, 10, 14-17).
+
+It reads each agent's observation vector only (layout in
+:mod:`coordpf_env.observation`) plus its fixed gains; the S2/S5 pieces come from
+:mod:`coordpf_env.frenet`, so this file reads like the paper:
+
+    delta   = -sign(v) theta_a tanh(k_delta y_e)                         (7)
+    r       = kappa s_dot + delta_dot - k2 (psi_e - delta)
+              - gamma y_e v sinc_diff(psi_e, delta)                      (9b)
+    a       = v_d_dot - k4 (v - v_d)                                     (10)
+
+The leader and the followers run the same law; a follower's v_d and v_d_dot carry
+the coordination of S4 (they are in its observation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coordpf_env.frenet import approach_angle, approach_angle_rate, error_rates, sinc_diff
+from coordpf_env.observation import unpack
+from coordpf_env.scenario import VehicleLimits
+
+
+@dataclass(frozen=True)
+class LyapunovGains:
+    """Gains of S5. All > 0; 0 < theta_a < pi/2. ``gamma = 1`` is the paper's law."""
+
+    k2: float = 1.0
+    k4: float = 1.0
+    k_delta: float = 0.5
+    theta_a: float = 0.8
+    gamma: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"LyapunovGains.{f.name} must be a finite number > 0, got {v!r}")
+        if not self.theta_a < math.pi / 2:
+            raise ValueError(f"LyapunovGains.theta_a must lie in (0, pi/2), got {self.theta_a!r}")
+
+
+class LyapunovController:
+    """Reference policy: the S5 law on observation vectors.
+
+    Args:
+        gains: controller gains.
+        limits: vehicle limits, used only to normalise commands into the env's
+            [-1, 1] action box in :meth:`predict` (the env scales them back).
+    """
+
+    def __init__(self, gains: LyapunovGains | None = None,
+                 limits: VehicleLimits | None = None) -> None:
+        self.gains = gains if gains is not None else LyapunovGains()
+        self.limits = limits if limits is not None else VehicleLimits()
+
+    def command(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Physical command (a [m/s^2], r [rad/s]) for observations (..., OBS_DIM)."""
+        o = unpack(observation)
+        g = self.gains
+        delta = approach_angle(o.y_e, o.v, g.theta_a, g.k_delta)
+        _, y_e_dot, _ = error_rates(o.s_e, o.y_e, o.psi_e, o.v, 0.0, o.kappa, o.s_dot)
+        delta_dot = approach_angle_rate(o.y_e, y_e_dot, o.v, g.theta_a, g.k_delta)
+        r = (o.kappa * o.s_dot + delta_dot - g.k2 * (o.psi_e - delta)
+             - g.gamma * o.y_e * o.v * sinc_diff(o.psi_e, delta))
+        a = o.v_d_dot - g.k4 * (o.v - o.v_d)
+        return a, r
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Policy interface: normalised actions (..., 2) in [-1, 1] (float32)."""
+        a, r = self.command(observation)
+        act = np.stack([a / self.limits.a_max, r / self.limits.r_max], axis=-1)
+        return np.clip(act, -1.0, 1.0).astype(np.float32), state

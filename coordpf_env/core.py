@@ -1,0 +1,288 @@
+"""The batched fleet simulator: W independent worlds of N vehicles, float64, numpy.
+
+State per (world, vehicle): pose (x, y, psi), speed v (S1) and the baseline arc
+length sigma of the vehicle's virtual target (S2). The core integrates sigma rather
+than the target's own arc length s_i; the two are tied exactly by S3a
+(s_i = sigma - d_i (theta(sigma) - theta(0))), which also gives the coordination
+error in closed form (S4) with no path inversion in the loop.
+
+Dynamics (one vector field for every vehicle):
+    x' = v cos psi,  y' = v sin psi,  psi' = r,  v' = a,          (S1)
+    sigma' = s_dot / (1 - d_i kappa(sigma)),  s_dot = k1 s_e + v cos psi_e   (S2, S3)
+integrated by fixed-step RK4 with the command held over the control period,
+``substeps`` sub-steps per period. Commands are clipped to the limits; v is kept in
+[0, v_max] (the acceleration is cut at a bound it pushes against).
+
+Every method broadcasts over the leading (worlds, vehicles) shape; the single-world
+PettingZoo env, the Gymnasium adapters and the SB3 vector env are views of this.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from coordpf_env.coordination import coordination_error, desired_speed, desired_speed_rate
+from coordpf_env.frenet import frenet_errors, target_speed
+from coordpf_env.observation import MINIMAL_DIM, OBS_DIM, OBS_NAMES, Obs
+from coordpf_env.offset import OffsetPath, offset_sample
+from coordpf_env.paths import FloatArray
+from coordpf_env.scenario import FixedStart, RandomStart, Scenario
+
+X, Y, PSI, V, SIGMA = range(5)  # rows of FleetState.q
+#: Observation bound on |delta_s| for open paths [m] (closed paths: half a lap).
+DELTA_S_BOUND_OPEN = 100.0
+
+
+@dataclass
+class FleetState:
+    """Simulator state. ``q`` has shape (5, W, N): rows x, y, psi, v, sigma."""
+
+    q: FloatArray
+    t: FloatArray  # (W,) time [s]
+    steps: np.ndarray  # (W,) int64 control steps taken
+
+    def copy(self) -> FleetState:
+        return FleetState(self.q.copy(), self.t.copy(), self.steps.copy())
+
+    @property
+    def num_worlds(self) -> int:
+        return int(self.q.shape[1])
+
+
+class Frame(NamedTuple):
+    """Everything derived from a state at one instant, computed once per step.
+
+    The first ten fields are the observation (:class:`~coordpf_env.observation.Obs`).
+    """
+
+    s_e: FloatArray
+    y_e: FloatArray
+    psi_e: FloatArray
+    delta_s: FloatArray
+    v: FloatArray
+    kappa: FloatArray
+    dkappa: FloatArray
+    s_dot: FloatArray
+    v_d: FloatArray
+    v_d_dot: FloatArray
+    target_x: FloatArray
+    target_y: FloatArray
+    target_theta: FloatArray
+    slot_x: FloatArray  # formation slot p(sigma_1 + b_i) + d_i n(sigma_1 + b_i)
+    slot_y: FloatArray
+
+    @property
+    def obs(self) -> Obs:
+        return Obs(*self[:10])
+
+
+class FleetCore:
+    """Batched simulator of one :class:`Scenario` over ``num_worlds`` worlds.
+
+    Args:
+        scenario: the task.
+        num_worlds: W, the number of independent worlds stepped together.
+    """
+
+    def __init__(self, scenario: Scenario, num_worlds: int = 1) -> None:
+        if not isinstance(num_worlds, int | np.integer) or num_worlds < 1:
+            raise ValueError(f"num_worlds must be an integer >= 1, got {num_worlds!r}")
+        self.scenario = scenario
+        self.num_worlds = int(num_worlds)
+        self.n = scenario.n_vehicles
+        self.path = scenario.path
+        self.theta0 = self.path.theta0
+        self.d = np.asarray(scenario.offsets, dtype=np.float64)  # (N,)
+        self.b = np.asarray(scenario.along_offsets, dtype=np.float64)  # (N,)
+        self.follower = np.arange(self.n) > 0
+        self.offset_paths = [OffsetPath(self.path, d, i) for i, d in enumerate(scenario.offsets)]
+        self.lap = (np.array([p.length for p in self.offset_paths]) if self.path.closed else None)
+        lim = scenario.limits
+        self.a_max, self.r_max, self.v_max = lim.a_max, lim.r_max, lim.v_max
+        low, high = self._observation_bounds()
+        #: float32-exact observation bounds (OBS_DIM,)
+        self.obs_low: FloatArray = low.astype(np.float32).astype(np.float64)
+        self.obs_high: FloatArray = high.astype(np.float32).astype(np.float64)
+        self._fixed_sigma = (self._project_fixed_start(scenario.start)
+                             if isinstance(scenario.start, FixedStart) else None)
+
+    # ------------------------------------------------------------------ start
+    def _project_fixed_start(self, start: FixedStart) -> FloatArray:
+        return np.array([p.project(*q) for p, q in zip(self.offset_paths, start.positions,
+                                                        strict=True)])
+
+    def initial_state(self, rng: np.random.Generator, num_worlds: int | None = None) -> FleetState:
+        """Initial conditions of ``num_worlds`` (default W) worlds, drawn from ``rng``."""
+        w = self.num_worlds if num_worlds is None else num_worlds
+        n = self.n
+        st = self.scenario.start
+        q = np.empty((5, w, n))
+        if isinstance(st, FixedStart):
+            assert self._fixed_sigma is not None
+            q[X] = np.array(st.positions)[:, 0]
+            q[Y] = np.array(st.positions)[:, 1]
+            q[PSI] = st.headings
+            q[V] = st.speeds
+            q[SIGMA] = self._fixed_sigma
+        else:
+            assert isinstance(st, RandomStart)
+            sigma1 = rng.uniform(*st.sigma0, size=(w, 1))
+            along = rng.uniform(*st.along, size=(w, n)) * self.follower
+            cross = rng.uniform(*st.cross, size=(w, n))
+            heading = rng.uniform(*st.heading, size=(w, n))
+            q[V] = rng.uniform(*st.speed, size=(w, n))
+            q[SIGMA] = sigma1 + self.b + along
+            tgt = self.targets(q[SIGMA])
+            q[X] = tgt.x - cross * tgt.sin_theta
+            q[Y] = tgt.y + cross * tgt.cos_theta
+            q[PSI] = tgt.theta + heading
+        return FleetState(q, np.zeros(w), np.zeros(w, dtype=np.int64))
+
+    def reset_worlds(self, state: FleetState, mask: np.ndarray, rng: np.random.Generator) -> None:
+        """Re-draw the worlds where ``mask`` (W,) is true, in place."""
+        k = int(np.count_nonzero(mask))
+        if k == 0:
+            return
+        fresh = self.initial_state(rng, k)
+        state.q[:, mask] = fresh.q
+        state.t[mask] = 0.0
+        state.steps[mask] = 0
+
+    # ------------------------------------------------------------------ geometry
+    def targets(self, sigma: FloatArray):  # -> OffsetSample
+        """Each vehicle's own-path geometry at baseline arc lengths ``sigma`` (W, N)."""
+        return offset_sample(self.path.evaluate(sigma), sigma, self.d, self.theta0)
+
+    # ------------------------------------------------------------------ dynamics
+    def derivative(self, q: FloatArray, accel: FloatArray, yaw_rate: FloatArray) -> FloatArray:
+        """The vector field dq/dt at state rows ``q`` (5, W, N) under a held command."""
+        x, y, psi, v, sigma = q
+        tgt = self.targets(sigma)
+        cpsi, spsi = np.cos(psi), np.sin(psi)
+        s_e, _, cos_pe, _ = frenet_errors(x, y, cpsi, spsi, tgt.x, tgt.y, tgt.cos_theta,
+                                          tgt.sin_theta)
+        out = np.empty_like(q)
+        out[X] = v * cpsi
+        out[Y] = v * spsi
+        out[PSI] = yaw_rate
+        blocked = ((v <= 0.0) & (accel < 0.0)) | ((v >= self.v_max) & (accel > 0.0))
+        out[V] = np.where(blocked, 0.0, accel)
+        out[SIGMA] = target_speed(s_e, v, cos_pe, self.scenario.k1) / tgt.stretch
+        return out
+
+    def clip_command(self, accel: FloatArray, yaw_rate: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """S1 bounds |a| <= a_max, |r| <= r_max."""
+        return (np.clip(accel, -self.a_max, self.a_max), np.clip(yaw_rate, -self.r_max, self.r_max))
+
+    def step(self, state: FleetState, accel: FloatArray, yaw_rate: FloatArray) -> FleetState:
+        """Advance every world by one control period (RK4, command held). Returns a new state."""
+        a, r = self.clip_command(accel, yaw_rate)
+        h = self.scenario.dt / self.scenario.substeps
+        q = state.q
+        for _ in range(self.scenario.substeps):
+            k1 = self.derivative(q, a, r)
+            k2 = self.derivative(q + (0.5 * h) * k1, a, r)
+            k3 = self.derivative(q + (0.5 * h) * k2, a, r)
+            k4 = self.derivative(q + h * k3, a, r)
+            q = q + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            np.clip(q[V], 0.0, self.v_max, out=q[V])
+        return FleetState(q, state.t + self.scenario.dt, state.steps + 1)
+
+    # ------------------------------------------------------------------ observation
+    def frame(self, state: FleetState) -> Frame:
+        """Errors (S2), coordination (S4) and reference speeds at the current state."""
+        x, y, psi, v, sigma = state.q
+        tgt = self.targets(sigma)
+        s_e, y_e, cos_pe, sin_pe = frenet_errors(x, y, np.cos(psi), np.sin(psi), tgt.x, tgt.y,
+                                                 tgt.cos_theta, tgt.sin_theta)
+        psi_e = np.arctan2(sin_pe, cos_pe)
+        s_dot = target_speed(s_e, v, cos_pe, self.scenario.k1)
+        slot_sigma = sigma[:, :1] + self.b  # leader's datum sigma_1 plus the slot offset
+        slot_base = self.path.evaluate(slot_sigma)
+        slot = offset_sample(slot_base, slot_sigma, self.d, self.theta0)
+        delta_s = coordination_error(slot.arc_length, tgt.arc_length, self.lap)
+        sc = self.scenario
+        v_d = desired_speed(slot.stretch, sc.v1_d, sc.k_v, delta_s, self.follower)
+        v_d_dot = desired_speed_rate(self.d, slot_base.dkappa, slot.stretch, sc.v1_d,
+                                     0.0, sc.k_v, delta_s, s_dot, self.follower)
+        return Frame(s_e, y_e, psi_e, delta_s, v.copy(), tgt.kappa, tgt.dkappa, s_dot, v_d,
+                     v_d_dot, tgt.x, tgt.y, tgt.theta, slot.x, slot.y)
+
+    def formation_error(self, state: FleetState, frame: Frame) -> FloatArray:
+        """S7 geometric formation error (W, N) [m], independent of the targets.
+
+        Followers: distance to the formation slot defined by the leader's target.
+        Leader: distance to its own path (local projection, Newton from its target).
+        """
+        x, y = state.q[X], state.q[Y]
+        err = np.hypot(x - frame.slot_x, y - frame.slot_y)
+        sig = state.q[SIGMA][:, :1].copy()
+        qx, qy = x[:, :1], y[:, :1]
+        for _ in range(4):
+            p = self.path.evaluate(sig)
+            ex, ey = qx - p.x, qy - p.y
+            along = ex * p.cos_theta + ey * p.sin_theta
+            normal = -ex * p.sin_theta + ey * p.cos_theta
+            sig = sig + along / (1.0 - p.kappa * normal)
+        p = self.path.evaluate(sig)
+        err[:, :1] = np.hypot(qx - p.x, qy - p.y)
+        return err
+
+    # ------------------------------------------------------------------ episode
+    def terminated(self, state: FleetState, frame: Frame) -> np.ndarray:
+        """(W,) bool: a vehicle left the corridor, or the state is not finite."""
+        c = self.scenario.corridor
+        out = (np.abs(frame.s_e) > c) | (np.abs(frame.y_e) > c)
+        bad = ~np.isfinite(state.q).all(axis=(0, 2))
+        return out.any(axis=1) | bad
+
+    def truncated(self, state: FleetState) -> np.ndarray:
+        """(W,) bool: the horizon is reached."""
+        return state.steps >= self.scenario.max_steps
+
+    # ------------------------------------------------------------------ observation box
+    def _observation_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """Finite per-entry bounds (OBS_DIM,) of the full observation, from the scenario."""
+        sc = self.scenario
+        sig = self.path.sample_period()
+        base = self.path.evaluate(sig)
+        own = offset_sample(base, sig, self.d[:, None], self.theta0)
+        kap = max(float(np.max(np.abs(own.kappa))) * 1.05, 0.01)
+        dkap = max(float(np.max(np.abs(own.dkappa))) * 1.05, 0.01)
+        pos = 2.0 * sc.corridor
+        s_dot = sc.k1 * pos + self.v_max
+        stretch_max = float(np.max(own.stretch))
+        ff = float(np.max(np.abs(self.d[:, None] * base.dkappa))) * sc.v1_d**2
+        v_d_dot = ff + (2.0 / np.pi) * sc.k_v * (stretch_max * sc.v1_d + s_dot) + 1e-3
+        if self.lap is not None:
+            ds = float(np.max(self.lap)) / 2.0
+        else:
+            ds = DELTA_S_BOUND_OPEN
+        high = np.array([pos, pos, np.pi, ds, self.v_max, kap, dkap, s_dot, self.v_max, v_d_dot])
+        low = -high
+        low[OBS_NAMES.index("v")] = 0.0
+        low[OBS_NAMES.index("v_d")] = 0.0
+        return low, high
+
+    def observe(self, frame: Frame, minimal: bool = False) -> np.ndarray:
+        """The agents' observation (W, N, D) float32, clipped to :attr:`obs_low`/:attr:`obs_high`.
+
+        ``minimal`` keeps only (s_e, y_e, psi_e, delta_s) (D = 4); default D = OBS_DIM.
+        """
+        dim = MINIMAL_DIM if minimal else OBS_DIM
+        arr = np.stack(frame[:dim], axis=-1)
+        np.clip(arr, self.obs_low[:dim], self.obs_high[:dim], out=arr)
+        return arr.astype(np.float32)
+
+    # ------------------------------------------------------------------ actions
+    def scale_action(self, action: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Normalised action (..., 2) in [-1, 1] -> physical (a [m/s^2], r [rad/s])."""
+        return action[..., 0] * self.a_max, action[..., 1] * self.r_max
+
+    def normalise_command(self, accel: FloatArray, yaw_rate: FloatArray) -> FloatArray:
+        """Physical (a, r) -> normalised action (..., 2), clipped to [-1, 1]."""
+        return np.clip(np.stack([np.asarray(accel) / self.a_max,
+                                 np.asarray(yaw_rate) / self.r_max], axis=-1), -1.0, 1.0)

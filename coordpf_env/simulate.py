@@ -1,0 +1,82 @@
+"""Core-level episode runner: a policy on one world of the batched core, recorded.
+
+This is the reference simulation of a scenario (the demo and the core tests use it);
+the env-level ``rollout`` of :mod:`coordpf_env.rollout` must reproduce it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coordpf_env.core import PSI, SIGMA, V, X, Y, FleetCore, FleetState, Frame
+from coordpf_env.metrics import Trajectory
+from coordpf_env.policy import Policy
+from coordpf_env.reward import reward_terms, total_reward
+from coordpf_env.scenario import Scenario
+
+#: a command within this fraction of its bound counts as saturated (S7)
+SATURATION_TOL = 1e-6
+
+
+class Recorder:
+    """Accumulates the per-step samples of one world into a :class:`Trajectory`."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[np.ndarray]] = {k: [] for k in (
+            "t", "x", "y", "psi", "v", "s_e", "y_e", "psi_e", "delta_s", "v_d",
+            "formation_error", "target_x", "target_y", "accel", "yaw_rate", "saturated",
+            "reward")}
+
+    def sample(self, core: FleetCore, state: FleetState, frame: Frame, world: int = 0) -> None:
+        r = self.rows
+        q = state.q[:, world]
+        r["t"].append(state.t[world])
+        for name, row in (("x", X), ("y", Y), ("psi", PSI), ("v", V)):
+            r[name].append(q[row].copy())
+        for name in ("s_e", "y_e", "psi_e", "delta_s", "v_d", "target_x", "target_y"):
+            r[name].append(getattr(frame, name)[world].copy())
+        r["formation_error"].append(core.formation_error(state, frame)[world])
+
+    def command(self, action: np.ndarray, accel: np.ndarray, yaw_rate: np.ndarray,
+                reward: np.ndarray, world: int = 0) -> None:
+        self.rows["accel"].append(accel[world].copy())
+        self.rows["yaw_rate"].append(yaw_rate[world].copy())
+        self.rows["saturated"].append((np.abs(action[world]) >= 1.0 - SATURATION_TOL).any(axis=-1))
+        self.rows["reward"].append(reward[world].copy())
+
+    def trajectory(self, terminated: bool, truncated: bool) -> Trajectory:
+        arrays = {k: np.asarray(v) for k, v in self.rows.items()}
+        n = arrays["x"].shape[1]
+        for k in ("accel", "yaw_rate", "reward", "saturated"):
+            if arrays[k].size == 0:
+                arrays[k] = np.zeros((0, n), dtype=bool if k == "saturated" else float)
+        return Trajectory(**arrays, terminated=terminated, truncated=truncated)
+
+
+def simulate(scenario: Scenario, policy: Policy, seed: int | None = None,
+             minimal_obs: bool = False) -> Trajectory:
+    """Run ``policy`` on one world of ``scenario`` until termination or the horizon.
+
+    The policy sees the env's observation (float32, clipped) and returns normalised
+    actions; they are clipped to [-1, 1] and scaled by the vehicle limits.
+    """
+    core = FleetCore(scenario, 1)
+    rng = np.random.default_rng(seed)
+    state = core.initial_state(rng)
+    frame = core.frame(state)
+    rec = Recorder()
+    rec.sample(core, state, frame)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs = core.observe(frame, minimal_obs)
+        action, _ = policy.predict(obs[0], deterministic=True)
+        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)[None]
+        accel, yaw_rate = core.scale_action(action)
+        state = core.step(state, accel, yaw_rate)
+        frame = core.frame(state)
+        reward = total_reward(reward_terms(frame.obs, action, scenario.reward))
+        rec.command(action, accel, yaw_rate, reward)
+        rec.sample(core, state, frame)
+        terminated = bool(core.terminated(state, frame)[0])
+        truncated = bool(core.truncated(state)[0])
+    return rec.trajectory(terminated, truncated and not terminated)
