@@ -11,8 +11,8 @@ import numpy as np
 from coordpf_env.core import PSI, SIGMA, V, X, Y, FleetCore, FleetState, Frame
 from coordpf_env.metrics import Trajectory
 from coordpf_env.policy import Policy
-from coordpf_env.reward import reward_terms, total_reward
 from coordpf_env.scenario import Scenario
+from coordpf_env.task import FleetTask, check_action
 
 #: a command within this fraction of its bound counts as saturated (S7)
 SATURATION_TOL = 1e-6
@@ -58,25 +58,19 @@ def simulate(scenario: Scenario, policy: Policy, seed: int | None = None,
     """Run ``policy`` on one world of ``scenario`` until termination or the horizon.
 
     The policy sees the env's observation (float32, clipped) and returns normalised
-    actions; they are clipped to [-1, 1] and scaled by the vehicle limits.
+    actions, which the task clips to [-1, 1] and scales by the vehicle limits.
     """
-    core = FleetCore(scenario, 1)
-    rng = np.random.default_rng(seed)
-    state = core.initial_state(rng)
-    frame = core.frame(state)
+    task = FleetTask(scenario, 1, minimal_obs)
+    state, frame, obs = task.reset(np.random.default_rng(seed))
     rec = Recorder()
-    rec.sample(core, state, frame)
-    terminated = truncated = False
-    while not (terminated or truncated):
-        obs = core.observe(frame, minimal_obs)
+    rec.sample(task.core, state, frame)
+    done = False
+    while not done:
         action, _ = policy.predict(obs[0], deterministic=True)
-        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)[None]
-        accel, yaw_rate = core.scale_action(action)
-        state = core.step(state, accel, yaw_rate)
-        frame = core.frame(state)
-        reward = total_reward(reward_terms(frame.obs, action, scenario.reward))
-        rec.command(action, accel, yaw_rate, reward)
-        rec.sample(core, state, frame)
-        terminated = bool(core.terminated(state, frame)[0])
-        truncated = bool(core.truncated(state)[0])
-    return rec.trajectory(terminated, truncated and not terminated)
+        check_action(action, "the policy")
+        res = task.step(state, np.asarray(action)[None])
+        state, frame, obs = res.state, res.frame, res.obs
+        rec.command(res.action, res.accel, res.yaw_rate, res.reward)
+        rec.sample(task.core, state, frame)
+        done = bool(res.terminated[0] or res.truncated[0])
+    return rec.trajectory(bool(res.terminated[0]), bool(res.truncated[0]))

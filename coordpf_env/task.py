@@ -1,0 +1,112 @@
+"""The RL task on the batched core: action handling, observation, reward, episode end.
+
+:class:`FleetTask` is the one implementation of the environment's step rules; the
+PettingZoo ParallelEnv (one world), the Gymnasium adapters and the vector envs
+(many worlds) are thin views of it, and :func:`coordpf_env.simulate.simulate` runs it
+too. Actions are normalised, shape (W, N, 2) in [-1, 1]; components outside the box
+are clipped and counted; non-finite values raise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coordpf_env.core import FleetCore, FleetState, Frame
+from coordpf_env.observation import MINIMAL_DIM, OBS_DIM
+from coordpf_env.paths import FloatArray
+from coordpf_env.reward import reward_terms, total_reward
+from coordpf_env.scenario import Scenario
+
+ACTION_DIM = 2  # (normalised acceleration, normalised yaw rate)
+
+
+def check_action(action: np.ndarray, who: str) -> None:
+    """Raise ValueError unless ``action`` is a finite array whose last axis is 2.
+
+    ``who`` names the agent (or slot) in the message.
+    """
+    arr = np.asarray(action)
+    if arr.dtype.kind not in "fiub" or arr.shape[-1:] != (ACTION_DIM,):
+        raise ValueError(f"action for {who} must be a numeric array of shape (..., {ACTION_DIM}) "
+                         f"(normalised acceleration, yaw rate), got shape {arr.shape} "
+                         f"dtype {arr.dtype}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"action for {who} must be finite, got {arr.tolist()}")
+
+
+@dataclass
+class StepResult:
+    """What one task step returns, for all W worlds."""
+
+    state: FleetState
+    frame: Frame
+    obs: np.ndarray  # (W, N, D) float32
+    reward: FloatArray  # (W, N) float64
+    terms: dict[str, FloatArray]  # weighted reward terms, (W, N) each
+    terminated: np.ndarray  # (W,) bool
+    truncated: np.ndarray  # (W,) bool, false where terminated
+    clipped: np.ndarray  # (W, N) int: action components that were outside [-1, 1]
+    action: FloatArray  # (W, N, 2) clipped normalised action applied
+    accel: FloatArray  # (W, N) applied physical commands
+    yaw_rate: FloatArray
+
+
+class FleetTask:
+    """Step rules of the coordpf task over ``num_worlds`` worlds of one scenario.
+
+    Args:
+        scenario: the task.
+        num_worlds: W.
+        minimal_obs: observe only (s_e, y_e, psi_e, delta_s).
+    """
+
+    def __init__(self, scenario: Scenario, num_worlds: int = 1, minimal_obs: bool = False) -> None:
+        self.core = FleetCore(scenario, num_worlds)
+        self.scenario = scenario
+        self.minimal_obs = bool(minimal_obs)
+        self.obs_dim = MINIMAL_DIM if self.minimal_obs else OBS_DIM
+        self.obs_low = self.core.obs_low[: self.obs_dim].astype(np.float32)
+        self.obs_high = self.core.obs_high[: self.obs_dim].astype(np.float32)
+
+    @property
+    def num_worlds(self) -> int:
+        return self.core.num_worlds
+
+    @property
+    def n_vehicles(self) -> int:
+        return self.core.n
+
+    def observe(self, frame: Frame) -> np.ndarray:
+        return self.core.observe(frame, self.minimal_obs)
+
+    def reset(self, rng: np.random.Generator) -> tuple[FleetState, Frame, np.ndarray]:
+        """Fresh initial state of all worlds: (state, frame, obs)."""
+        state = self.core.initial_state(rng)
+        frame = self.core.frame(state)
+        return state, frame, self.observe(frame)
+
+    def step(self, state: FleetState, action: np.ndarray) -> StepResult:
+        """One control period for every world under normalised ``action`` (W, N, 2).
+
+        The caller validates the action (:func:`check_action`) where it has names for
+        the message; here it is only clipped.
+        """
+        act = np.asarray(action, dtype=np.float64)
+        clipped = np.count_nonzero(np.abs(act) > 1.0, axis=-1)
+        act = np.clip(act, -1.0, 1.0)
+        accel, yaw_rate = self.core.scale_action(act)
+        new = self.core.step(state, accel, yaw_rate)
+        frame = self.core.frame(new)
+        terms = reward_terms(frame.obs, act, self.scenario.reward)
+        terminated = self.core.terminated(new, frame)
+        truncated = self.core.truncated(new) & ~terminated
+        obs = self.observe(frame)
+        reward = total_reward(terms)
+        if terminated.any():  # keep outputs finite even from a blown-up state
+            np.nan_to_num(obs, copy=False, nan=0.0)
+            worst = -sum(abs(t) for t in vars(self.scenario.reward).values())
+            reward = np.where(np.isfinite(reward), reward, worst)
+        return StepResult(new, frame, obs, reward, terms, terminated, truncated, clipped, act,
+                          accel, yaw_rate)
