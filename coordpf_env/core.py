@@ -27,7 +27,7 @@ import numpy as np
 from coordpf_env.coordination import coordination_error, desired_speed, desired_speed_rate
 from coordpf_env.frenet import frenet_errors, target_speed
 from coordpf_env.observation import MINIMAL_DIM, OBS_DIM, OBS_NAMES, Obs
-from coordpf_env.offset import OffsetPath, offset_sample
+from coordpf_env.offset import OffsetPath, offset_point, offset_sample
 from coordpf_env.paths import FloatArray
 from coordpf_env.scenario import FixedStart, RandomStart, Scenario
 
@@ -157,20 +157,25 @@ class FleetCore:
         return offset_sample(self.path.evaluate(sigma), sigma, self.d, self.theta0)
 
     # ------------------------------------------------------------------ dynamics
-    def derivative(self, q: FloatArray, accel: FloatArray, yaw_rate: FloatArray) -> FloatArray:
+    def derivative(self, q: FloatArray, accel: FloatArray, yaw_rate: FloatArray,
+                   out: FloatArray | None = None) -> FloatArray:
         """The vector field dq/dt at state rows ``q`` (5, W, N) under a held command."""
         x, y, psi, v, sigma = q
-        tgt = self.targets(sigma)
+        p = self.path.pose(sigma)
+        px, py = offset_point(p.x, p.y, p.cos_theta, p.sin_theta, self.d)
         cpsi, spsi = np.cos(psi), np.sin(psi)
-        s_e, _, cos_pe, _ = frenet_errors(x, y, cpsi, spsi, tgt.x, tgt.y, tgt.cos_theta,
-                                          tgt.sin_theta)
-        out = np.empty_like(q)
-        out[X] = v * cpsi
-        out[Y] = v * spsi
+        s_e, _, cos_pe, _ = frenet_errors(x, y, cpsi, spsi, px, py, p.cos_theta, p.sin_theta)
+        if out is None:
+            out = np.empty_like(q)
+        np.multiply(v, cpsi, out=out[X])
+        np.multiply(v, spsi, out=out[Y])
         out[PSI] = yaw_rate
         blocked = ((v <= 0.0) & (accel < 0.0)) | ((v >= self.v_max) & (accel > 0.0))
-        out[V] = np.where(blocked, 0.0, accel)
-        out[SIGMA] = target_speed(s_e, v, cos_pe, self.scenario.k1) / tgt.stretch
+        np.copyto(out[V], accel)
+        out[V][blocked] = 0.0
+        # S2 target law, mapped to the baseline parameter: sigma' = s_dot / (1 - d kappa)
+        np.divide(target_speed(s_e, v, cos_pe, self.scenario.k1), 1.0 - self.d * p.kappa,
+                  out=out[SIGMA])
         return out
 
     def clip_command(self, accel: FloatArray, yaw_rate: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -180,14 +185,23 @@ class FleetCore:
     def step(self, state: FleetState, accel: FloatArray, yaw_rate: FloatArray) -> FleetState:
         """Advance every world by one control period (RK4, command held). Returns a new state."""
         a, r = self.clip_command(accel, yaw_rate)
+        a = np.broadcast_to(a, state.q.shape[1:])
         h = self.scenario.dt / self.scenario.substeps
-        q = state.q
+        q = state.q.copy()
+        k = np.empty((4, *q.shape))
+        tmp = np.empty_like(q)
         for _ in range(self.scenario.substeps):
-            k1 = self.derivative(q, a, r)
-            k2 = self.derivative(q + (0.5 * h) * k1, a, r)
-            k3 = self.derivative(q + (0.5 * h) * k2, a, r)
-            k4 = self.derivative(q + h * k3, a, r)
-            q = q + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            self.derivative(q, a, r, out=k[0])
+            for i, c in ((1, 0.5 * h), (2, 0.5 * h), (3, h)):
+                np.multiply(k[i - 1], c, out=tmp)
+                tmp += q
+                self.derivative(tmp, a, r, out=k[i])
+            k[1] += k[2]  # q += h/6 (k1 + 2 k2 + 2 k3 + k4)
+            k[1] *= 2.0
+            k[1] += k[0]
+            k[1] += k[3]
+            k[1] *= h / 6.0
+            q += k[1]
             np.clip(q[V], 0.0, self.v_max, out=q[V])
         return FleetState(q, state.t + self.scenario.dt, state.steps + 1)
 

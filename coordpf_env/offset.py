@@ -40,6 +40,12 @@ class OffsetSample(NamedTuple):
     arc_length: FloatArray  # s_i(sigma), S3a
 
 
+def offset_point(x: FloatArray, y: FloatArray, cos_theta: FloatArray, sin_theta: FloatArray,
+                 d: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """S3: p_i = p + d n with the left normal n = (-sin theta, cos theta)."""
+    return x - d * sin_theta, y + d * cos_theta
+
+
 def offset_sample(base: PathSample, sigma: FloatArray, d: ArrayLike, theta0: float) -> OffsetSample:
     """S3 applied to a baseline sample taken at ``sigma``; ``d`` broadcasts against it.
 
@@ -48,9 +54,10 @@ def offset_sample(base: PathSample, sigma: FloatArray, d: ArrayLike, theta0: flo
     d = np.asarray(d, dtype=np.float64)
     stretch = 1.0 - d * base.kappa
     inv = 1.0 / stretch
+    px, py = offset_point(base.x, base.y, base.cos_theta, base.sin_theta, d)
     return OffsetSample(
-        base.x - d * base.sin_theta,
-        base.y + d * base.cos_theta,
+        px,
+        py,
         base.theta,
         base.cos_theta,
         base.sin_theta,

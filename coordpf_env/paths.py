@@ -52,6 +52,16 @@ class PathSample(NamedTuple):
     dkappa: FloatArray  # d kappa / d sigma [1/m^2]
 
 
+class Pose(NamedTuple):
+    """The part of :class:`PathSample` the dynamics need (cheaper for some paths)."""
+
+    x: FloatArray
+    y: FloatArray
+    cos_theta: FloatArray
+    sin_theta: FloatArray
+    kappa: FloatArray
+
+
 def wrap_to_pi(angle: ArrayLike) -> FloatArray:
     """Wrap angles to (-pi, pi]."""
     a = np.asarray(angle, dtype=np.float64)
@@ -94,6 +104,11 @@ class Path(ABC):
     @abstractmethod
     def evaluate(self, sigma: ArrayLike) -> PathSample:
         """Geometry at arc lengths ``sigma`` [m] (any shape, any real values)."""
+
+    def pose(self, sigma: ArrayLike) -> Pose:
+        """Position, tangent and curvature only, at arc lengths ``sigma``."""
+        p = self.evaluate(sigma)
+        return Pose(p.x, p.y, p.cos_theta, p.sin_theta, p.kappa)
 
     @property
     def lap_turn(self) -> float:
@@ -412,41 +427,52 @@ class ParametricPath(Path):
     def lap_turn(self) -> float:
         return float(self._lap_turn_value) if self.closed else 0.0  # type: ignore[attr-defined]
 
-    def evaluate(self, sigma: ArrayLike) -> PathSample:
+    def _geometry(self, sigma: ArrayLike, full: bool) -> tuple[FloatArray, ...]:
+        """(x, y, cos, sin, kappa[, theta, dkappa]) at arc lengths; ``full`` adds the last two."""
         s = np.asarray(sigma, dtype=np.float64)
         periodic = self.closed or self._periodic_shift is not None
         if periodic:
             laps = np.floor(s / self.length)
             u = s - laps * self.length
-            extra = None
         else:
             u = np.clip(s, 0.0, self.length)
             extra = s - u
         t = self._t_of_sigma(u)
         x, y, dx, dy, ddx, ddy, dddx, dddy = self._curve(t)
-        speed = np.hypot(dx, dy)
-        inv = 1.0 / speed
+        speed2 = dx * dx + dy * dy
+        inv = 1.0 / np.sqrt(speed2)
         ct, st = dx * inv, dy * inv
         cross = dx * ddy - dy * ddx
-        dot = dx * ddx + dy * ddy
-        kappa = cross * inv**3
-        dkappa = ((dx * dddy - dy * dddx) * speed**2 - 3.0 * cross * dot) * inv**6
-        j = np.clip((u / self._h).astype(np.int64), 0, self._n)  # type: ignore[attr-defined]
-        th_node = self._theta_nodes[j]  # type: ignore[attr-defined]
-        theta = th_node + wrap_to_pi(np.arctan2(st, ct) - th_node)
+        kappa = cross * (inv * inv * inv)
+        if full:
+            dot = dx * ddx + dy * ddy
+            dkappa = ((dx * dddy - dy * dddx) * speed2 - 3.0 * cross * dot) * (inv**6)
+            j = np.clip((u / self._h).astype(np.int64), 0, self._n)  # type: ignore[attr-defined]
+            th_node = self._theta_nodes[j]  # type: ignore[attr-defined]
+            theta = th_node + wrap_to_pi(np.arctan2(st, ct) - th_node)
         if periodic:
-            theta = theta + laps * self.lap_turn
+            if full:
+                theta = theta + laps * self.lap_turn
             if self._periodic_shift is not None:
                 x = x + laps * self._periodic_shift[0]
                 y = y + laps * self._periodic_shift[1]
-        else:
-            assert extra is not None
+        else:  # straight continuation beyond the ends
             out = extra != 0.0
             x = x + extra * ct
             y = y + extra * st
             kappa = np.where(out, 0.0, kappa)
-            dkappa = np.where(out, 0.0, dkappa)
+            if full:
+                dkappa = np.where(out, 0.0, dkappa)
+        if full:
+            return x, y, ct, st, kappa, theta, dkappa
+        return x, y, ct, st, kappa
+
+    def evaluate(self, sigma: ArrayLike) -> PathSample:
+        x, y, ct, st, kappa, theta, dkappa = self._geometry(sigma, full=True)
         return PathSample(x, y, theta, ct, st, kappa, dkappa)
+
+    def pose(self, sigma: ArrayLike) -> Pose:
+        return Pose(*self._geometry(sigma, full=False))
 
 
 @dataclass(frozen=True)

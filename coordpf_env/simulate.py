@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coordpf_env.core import PSI, SIGMA, V, X, Y, FleetCore, FleetState, Frame
+from coordpf_env.core import PSI, FleetCore, FleetState, Frame, V, X, Y
 from coordpf_env.metrics import Trajectory
 from coordpf_env.policy import Policy
 from coordpf_env.scenario import Scenario
