@@ -1,14 +1,22 @@
 """coordpf: coordinated path following of nonholonomic vehicles as a multi-agent RL env.
 
 See ``SPEC.md`` (shipped beside the project) for the conventions; S1..S7 in the
-docstrings refer to it.
+docstrings refer to it. Importing the package registers the PettingZoo id
+``coordpf/CoordPF-v0`` and the Gymnasium ids ``coordpf/Fleet-v0`` and
+``coordpf/SingleVehicle-v0``.
 """
 
 from coordpf_env.core import FleetCore, FleetState
+from coordpf_env.env import CoordPFParallelEnv, parallel_env
 from coordpf_env.metrics import Trajectory, episode_metrics
+from coordpf_env.registration import register_envs
+from coordpf_env.rollout import RolloutResult, lyapunov_policy, rollout
 from coordpf_env.scenario import SCENARIOS, Scenario, get_scenario
 from coordpf_env.simulate import simulate
 
 __version__ = "0.1.0"
-__all__ = ["FleetCore", "FleetState", "SCENARIOS", "Scenario", "Trajectory",
-           "episode_metrics", "get_scenario", "simulate", "__version__"]
+__all__ = ["CoordPFParallelEnv", "FleetCore", "FleetState", "RolloutResult", "SCENARIOS",
+           "Scenario", "Trajectory", "episode_metrics", "get_scenario", "lyapunov_policy",
+           "parallel_env", "register_envs", "rollout", "simulate", "__version__"]
+
+register_envs()  # gymnasium / pettingzoo ids: importing coordpf_env makes them available

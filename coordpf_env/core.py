@@ -235,13 +235,13 @@ class FleetCore:
         err = np.hypot(x - frame.slot_x, y - frame.slot_y)
         sig = state.q[SIGMA][:, :1].copy()
         qx, qy = x[:, :1], y[:, :1]
-        for _ in range(4):
-            p = self.path.evaluate(sig)
+        for _ in range(3):
+            p = self.path.pose(sig)
             ex, ey = qx - p.x, qy - p.y
             along = ex * p.cos_theta + ey * p.sin_theta
             normal = -ex * p.sin_theta + ey * p.cos_theta
             sig = sig + along / (1.0 - p.kappa * normal)
-        p = self.path.evaluate(sig)
+        p = self.path.pose(sig)
         err[:, :1] = np.hypot(qx - p.x, qy - p.y)
         return err
 

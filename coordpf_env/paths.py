@@ -406,22 +406,19 @@ class ParametricPath(Path):
         object.__setattr__(self, "_h", h)
         object.__setattr__(self, "_n", len(t_nodes) - 1)
         object.__setattr__(self, "_t_nodes", t_nodes)
-        object.__setattr__(self, "_dt_nodes", h / self._speed(t_nodes))  # slopes per unit tau
+        # cubic Hermite of t(sigma) per interval, as power-basis coefficients in tau in [0, 1]
+        m = h / self._speed(t_nodes)  # exact slopes dt/dtau
+        t0, t1, m0, m1 = t_nodes[:-1], t_nodes[1:], m[:-1], m[1:]
+        coef = np.stack([t0, m0, 3 * (t1 - t0) - 2 * m0 - m1, 2 * (t0 - t1) + m0 + m1], axis=-1)
+        object.__setattr__(self, "_hermite", coef)  # (n, 4)
 
     def _t_of_sigma(self, u: FloatArray) -> FloatArray:
         """Cubic Hermite interpolation of t(sigma) on the uniform grid, u in [0, length]."""
-        n: int = self._n  # type: ignore[attr-defined]
-        pos = u / self._h  # type: ignore[attr-defined]
-        j = np.clip(pos.astype(np.int64), 0, n - 1)
+        pos = u * (1.0 / self._h)  # type: ignore[attr-defined]
+        j = np.minimum(np.maximum(pos.astype(np.int64), 0), self._n - 1)  # type: ignore[attr-defined]
         tau = pos - j
-        t0 = self._t_nodes[j]  # type: ignore[attr-defined]
-        t1 = self._t_nodes[j + 1]  # type: ignore[attr-defined]
-        m0 = self._dt_nodes[j]  # type: ignore[attr-defined]
-        m1 = self._dt_nodes[j + 1]  # type: ignore[attr-defined]
-        tau2 = tau * tau
-        tau3 = tau2 * tau
-        return ((2 * tau3 - 3 * tau2 + 1) * t0 + (tau3 - 2 * tau2 + tau) * m0
-                + (-2 * tau3 + 3 * tau2) * t1 + (tau3 - tau2) * m1)
+        c = self._hermite[j]  # type: ignore[attr-defined]
+        return c[..., 0] + tau * (c[..., 1] + tau * (c[..., 2] + tau * c[..., 3]))
 
     @property
     def lap_turn(self) -> float:
@@ -435,7 +432,7 @@ class ParametricPath(Path):
             laps = np.floor(s / self.length)
             u = s - laps * self.length
         else:
-            u = np.clip(s, 0.0, self.length)
+            u = np.minimum(np.maximum(s, 0.0), self.length)
             extra = s - u
         t = self._t_of_sigma(u)
         x, y, dx, dy, ddx, ddy, dddx, dddy = self._curve(t)
@@ -499,24 +496,15 @@ class Sinusoid(ParametricPath):
         self._build_table("Sinusoid")
 
     def _curve(self, t: FloatArray) -> tuple[FloatArray, ...]:
+        # local frame: (t, A sin wt); rotated by the heading (c, s) and shifted to the origin
         w = TWO_PI / self.wavelength
         a = self.amplitude
-        sw, cw = np.sin(w * t), np.cos(w * t)
-        lx, ly = t, a * sw
-        ldx, ldy = np.ones_like(t), a * w * cw
-        lddx, lddy = np.zeros_like(t), -a * w * w * sw
-        ldddx, ldddy = np.zeros_like(t), -a * w**3 * cw
         c, s = math.cos(self.heading), math.sin(self.heading)
-        ox, oy = self.origin
-
-        def rot(u: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
-            return c * u - s * v, s * u + c * v
-
-        x, y = rot(lx, ly)
-        dx, dy = rot(ldx, ldy)
-        ddx, ddy = rot(lddx, lddy)
-        dddx, dddy = rot(ldddx, ldddy)
-        return x + ox, y + oy, dx, dy, ddx, ddy, dddx, dddy
+        sw, cw = np.sin(w * t), np.cos(w * t)
+        ly, ldy = a * sw, (a * w) * cw
+        lddy, ldddy = (-a * w * w) * sw, (-a * w**3) * cw
+        return (self.origin[0] + c * t - s * ly, self.origin[1] + s * t + c * ly,
+                c - s * ldy, s + c * ldy, -s * lddy, c * lddy, -s * ldddy, c * ldddy)
 
 
 @dataclass(frozen=True)

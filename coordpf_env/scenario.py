@@ -341,6 +341,9 @@ def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:
     unknown = sorted(set(overrides) - names)
     if unknown:
         raise ValueError(f"unknown Scenario field(s) {unknown}; allowed: {sorted(names)}")
+    if "offsets" in overrides and "along_offsets" not in overrides and (
+            scenario.along_offsets is None or not any(scenario.along_offsets)):
+        overrides["along_offsets"] = None  # all-zero slots follow the new fleet size
     return dataclasses.replace(scenario, **overrides) if overrides else scenario
 
 

@@ -1,0 +1,138 @@
+"""Steps per second of the ParallelEnv beside the batched core it wraps, in one run.
+
+For N in {2, 4, 8} vehicles (a preset with N formation offsets; default ``sine``):
+
+- ParallelEnv, random actions (dict in/out, validation, infos, auto-reset);
+- ParallelEnv, reference controller (the :func:`coordpf_env.rollout.rollout` loop body);
+- ``FleetTask.step`` with one world (the env's step rules without the dict API);
+- ``FleetCore.step`` with one world and with ``--worlds`` worlds (the integrator only).
+
+Prints a markdown table and the machine it ran on. Usage::
+
+    python -m benchmarks.env_throughput [--preset sine] [--seconds 1.0] [--worlds 1024]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from coordpf_env.env import CoordPFParallelEnv
+from coordpf_env.rollout import lyapunov_policy
+from coordpf_env.scenario import Scenario, get_scenario
+from coordpf_env.task import FleetTask
+
+#: formation offsets per fleet size (within the S3/S4 limits of the line and sine presets)
+OFFSETS = {2: (0.0, 4.0), 4: (0.0, 4.0, -4.0, 8.0),
+           8: (0.0, 2.0, -2.0, 4.0, -4.0, 6.0, -6.0, 8.0)}
+
+
+def rate(step: Callable[[], None], seconds: float) -> float:
+    """Calls of ``step`` per second, over at least ``seconds`` of wall time (after a warm-up)."""
+    for _ in range(20):
+        step()
+    count, start = 0, time.perf_counter()
+    while True:
+        for _ in range(50):
+            step()
+        count += 50
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return count / elapsed
+
+
+def env_rate(sc: Scenario, seconds: float, controller: bool) -> float:
+    env = CoordPFParallelEnv(sc)
+    rng = np.random.default_rng(0)
+    policy = lyapunov_policy(sc)
+    holder = {"obs": env.reset(seed=0)[0]}
+
+    def step() -> None:
+        if not env.agents:
+            holder["obs"] = env.reset()[0]
+        agents = env.agents
+        if controller:
+            act, _ = policy.predict(np.stack([holder["obs"][a] for a in agents]))
+        else:
+            act = rng.uniform(-1.0, 1.0, (len(agents), 2)).astype(np.float32)
+        holder["obs"] = env.step({a: act[i] for i, a in enumerate(agents)})[0]
+
+    return rate(step, seconds)
+
+
+def task_rate(sc: Scenario, seconds: float) -> float:
+    task = FleetTask(sc, 1)
+    rng = np.random.default_rng(0)
+    holder = {"state": task.reset(rng)[0]}
+    action = rng.uniform(-1.0, 1.0, (1, sc.n_vehicles, 2))
+
+    def step() -> None:
+        res = task.step(holder["state"], action)
+        holder["state"] = res.state
+        task.core.reset_worlds(res.state, res.terminated | res.truncated, rng)
+
+    return rate(step, seconds)
+
+
+def core_rate(sc: Scenario, worlds: int, seconds: float) -> float:
+    task = FleetTask(sc, worlds)
+    core = task.core
+    rng = np.random.default_rng(0)
+    start = core.initial_state(rng)
+    accel, yaw_rate = core.scale_action(rng.uniform(-0.2, 0.2, (worlds, sc.n_vehicles, 2)))
+    holder = [start]
+    count = [0]
+
+    def step() -> None:
+        count[0] += 1
+        new = core.step(holder[0], accel, yaw_rate)
+        holder[0] = start if count[0] % 500 == 0 else new  # stay near the paths
+
+    return rate(step, seconds)
+
+
+def machine() -> str:
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
+    except (OSError, StopIteration):
+        pass
+    return (f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}, "
+            f"Python {sys.version.split()[0]}, numpy {np.__version__}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="sine", help="scenario preset (line or sine)")
+    parser.add_argument("--seconds", type=float, default=1.0, help="wall time per cell [s]")
+    parser.add_argument("--worlds", type=int, default=1024, help="worlds of the batched core")
+    args = parser.parse_args(argv)
+    w = args.worlds
+    print(f"env throughput, preset {args.preset!r} (horizon 1000 s, auto-reset), "
+          f">= {args.seconds} s per cell\n")
+    print(f"| N | env random [steps/s] | env reference [steps/s] | FleetTask W=1 [steps/s] "
+          f"| FleetCore W=1 [steps/s] | FleetCore W={w} [world-steps/s] "
+          f"| env random / FleetCore W=1 |")
+    print("|---|---|---|---|---|---|---|")
+    for n, offsets in OFFSETS.items():
+        sc = get_scenario(args.preset, offsets=offsets, along_offsets=None, horizon=1000.0)
+        env_random = env_rate(sc, args.seconds, controller=False)
+        env_ref = env_rate(sc, args.seconds, controller=True)
+        task1 = task_rate(sc, args.seconds)
+        core1 = core_rate(sc, 1, args.seconds)
+        core_w = core_rate(sc, w, args.seconds) * w
+        print(f"| {n} | {env_random:,.0f} | {env_ref:,.0f} | {task1:,.0f} | {core1:,.0f} "
+              f"| {core_w:,.0f} | {env_random / core1:.2f} |", flush=True)
+    print(f"\nmachine: {machine()}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

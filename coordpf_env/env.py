@@ -1,0 +1,332 @@
+"""The PettingZoo ParallelEnv of coordpf: one world of :class:`~coordpf_env.task.FleetTask`.
+
+The env holds a state and a generator; every step rule (action clipping and scaling,
+dynamics, observation, reward, episode end) is :class:`~coordpf_env.task.FleetTask`'s.
+The class docstring of :class:`CoordPFParallelEnv` is assembled below from the
+observation layout (:data:`~coordpf_env.observation.OBS_FIELDS`) and the reward
+module, so the tables cannot drift from the code.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import AECEnv, ParallelEnv
+
+from coordpf_env import reward as _reward_module
+from coordpf_env.core import PSI, FleetState, Frame, V, X, Y
+from coordpf_env.observation import MINIMAL_DIM, OBS_FIELDS
+from coordpf_env.render import RENDER_MODES, TaskRenderer
+from coordpf_env.scenario import SCENARIOS, Scenario, get_scenario
+from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
+
+ENV_NAME = "coordpf_v0"
+
+
+def agent_ids(n: int) -> list[str]:
+    """Agent ids ``vehicle_0`` (the leader) .. ``vehicle_{n-1}``."""
+    return [f"vehicle_{i}" for i in range(n)]
+
+
+def resolve_scenario(scenario: str | Scenario, max_cycles: int | None,
+                     overrides: dict[str, Any]) -> Scenario:
+    """The scenario of an env view: a preset or Scenario, field overrides, optional step limit.
+
+    ``max_cycles`` (PettingZoo's name) sets the horizon to ``max_cycles * dt``.
+    """
+    if max_cycles is not None:
+        if not isinstance(max_cycles, int | np.integer) or isinstance(max_cycles, bool) \
+                or max_cycles < 1:
+            raise ValueError(f"max_cycles must be an integer >= 1 (steps per episode), "
+                             f"got {max_cycles!r}")
+        if "horizon" in overrides:
+            raise ValueError(f"give either max_cycles ({max_cycles!r}) or horizon "
+                             f"({overrides['horizon']!r}), not both")
+    sc = get_scenario(scenario, **overrides)
+    if max_cycles is not None:
+        sc = get_scenario(sc, horizon=int(max_cycles) * sc.dt)
+    return sc
+
+
+def check_flag(name: str, value: Any) -> bool:
+    """Raise ValueError unless ``value`` is a bool."""
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def observation_table(scenario: str | Scenario = "paper", minimal_obs: bool = False) -> str:
+    """Markdown table of the per-agent observation: index, name, unit, range, meaning.
+
+    The ranges are the observation space bounds of ``scenario`` (they depend on its
+    corridor, limits and path); values are clipped to them.
+    """
+    task = FleetTask(get_scenario(scenario), 1, minimal_obs)
+    rows = ["| index | name | unit | range | meaning |", "|---|---|---|---|---|"]
+    for i, f in enumerate(OBS_FIELDS[: task.obs_dim]):
+        rows.append(f"| {i} | `{f.name}` | {f.unit} | [{task.obs_low[i]:.4g}, "
+                    f"{task.obs_high[i]:.4g}] | {f.meaning} |")
+    return "\n".join(rows)
+
+
+class CoordPFParallelEnv(ParallelEnv):
+    __doc__ = ""  # assembled after the class, see _class_doc()
+
+    metadata: dict[str, Any] = {"name": ENV_NAME, "render_modes": list(RENDER_MODES),
+                                "render_fps": 20, "is_parallelizable": True}
+
+    def __init__(self, scenario: str | Scenario = "paper", render_mode: str | None = None,
+                 minimal_obs: bool = False, max_cycles: int | None = None,
+                 **overrides: Any) -> None:
+        self.scenario = resolve_scenario(scenario, max_cycles, overrides)
+        self.minimal_obs = check_flag("minimal_obs", minimal_obs)
+        self.task = FleetTask(self.scenario, 1, self.minimal_obs)
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata,
+                         "render_fps": max(1, int(round(1.0 / self.scenario.dt)))}
+        self._renderer = TaskRenderer(self.scenario, render_mode, self.metadata["render_fps"])
+        n = self.task.n_vehicles
+        self.possible_agents: list[str] = agent_ids(n)
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.observation_spaces = {a: spaces.Box(self.task.obs_low, self.task.obs_high,
+                                                 dtype=np.float32) for a in self.possible_agents}
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
+                              for a in self.possible_agents}
+        v_max = np.float32(self.scenario.limits.v_max)
+        inf = np.full(3 * n, np.inf, dtype=np.float32)
+        self.state_space = spaces.Box(
+            low=np.concatenate([np.tile(self.task.obs_low, n), -inf, np.zeros(n, np.float32)]),
+            high=np.concatenate([np.tile(self.task.obs_high, n), inf, np.full(n, v_max)]),
+            dtype=np.float32)
+        self._rng = np.random.default_rng()
+        self._state: FleetState | None = None
+        self._frame: Frame | None = None
+        self._obs: np.ndarray | None = None
+        self._clipped_total = np.zeros(n, dtype=np.int64)
+        self.last_step: StepResult | None = None
+
+    # ------------------------------------------------------------------ spaces
+    def _agent_index(self, agent: str) -> int:
+        if agent not in self._index:
+            raise ValueError(f"unknown agent id {agent!r}; agents are {self.possible_agents}")
+        return self._index[agent]
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        """The agent's observation Box (the same object on every call)."""
+        return self.observation_spaces[self.possible_agents[self._agent_index(agent)]]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """The agent's action Box(-1, 1, (2,), float32) (the same object on every call)."""
+        return self.action_spaces[self.possible_agents[self._agent_index(agent)]]
+
+    # ------------------------------------------------------------------ internals (read-only)
+    @property
+    def sim_state(self) -> FleetState:
+        """The core state of the one world (after :meth:`reset`)."""
+        if self._state is None:
+            raise RuntimeError("the env has no state yet: call reset() first")
+        return self._state
+
+    @property
+    def frame(self) -> Frame:
+        """Derived quantities of the current state (targets, slots, errors)."""
+        if self._frame is None:
+            raise RuntimeError("the env has no state yet: call reset() first")
+        return self._frame
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode. ``seed`` re-seeds the env's one generator; ``options`` is unused."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        state, frame, obs = self.task.reset(self._rng)
+        self._state, self._frame, self._obs = state, frame, obs
+        self._clipped_total[:] = 0
+        self.last_step = None
+        self.agents = self.possible_agents[:]
+        err = self.task.core.formation_error(state, frame)[0]
+        infos = {a: {"delta_s": float(frame.delta_s[0, i]), "formation_error": float(err[i]),
+                     "clipped_actions": 0, "clipped_actions_total": 0}
+                 for i, a in enumerate(self.agents)}
+        if self.render_mode == "human":
+            self.render()
+        return {a: obs[0, i] for i, a in enumerate(self.agents)}, infos
+
+    def _action_array(self, actions: Any) -> np.ndarray:
+        """Validated (1, N, 2) float64 array of the agents' normalised actions."""
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict mapping each agent id of {self.agents} to "
+                             f"an array of shape ({ACTION_DIM},), got {type(actions).__name__}")
+        for agent in actions:
+            if agent not in self._index:
+                raise ValueError(f"actions has unknown agent id {agent!r}; agents are "
+                                 f"{self.possible_agents}")
+        out = np.zeros((1, len(self.possible_agents), ACTION_DIM))
+        for agent in self.agents:
+            if agent not in actions:
+                raise ValueError(f"actions has no entry for agent {agent!r}: every live agent "
+                                 f"{self.agents} needs an action each step")
+            arr = np.asarray(actions[agent])
+            check_action(arr, agent)
+            if arr.shape != (ACTION_DIM,):
+                raise ValueError(f"action for {agent} must have shape ({ACTION_DIM},), "
+                                 f"got shape {arr.shape}")
+            out[0, self._index[agent]] = arr
+        return out
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[
+            dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
+            dict[str, dict[str, Any]]]:
+        """Apply one normalised action per live agent for one control period (dt)."""
+        if self._state is None:
+            raise RuntimeError("step() called before reset()")
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended; call reset()")
+        res = self.task.step(self._state, self._action_array(actions))
+        self._state, self._frame, self._obs, self.last_step = res.state, res.frame, res.obs, res
+        self._clipped_total += res.clipped[0]
+        err = self.task.core.formation_error(res.state, res.frame)[0]
+        term, trunc = bool(res.terminated[0]), bool(res.truncated[0])
+        agents = self.agents
+        obs = {a: res.obs[0, i] for i, a in enumerate(agents)}
+        rewards = {a: float(res.reward[0, i]) for i, a in enumerate(agents)}
+        terminations = dict.fromkeys(agents, term)
+        truncations = dict.fromkeys(agents, trunc)
+        infos = {a: {"reward_terms": {k: float(v[0, i]) for k, v in res.terms.items()},
+                     "delta_s": float(res.frame.delta_s[0, i]),
+                     "formation_error": float(err[i]),
+                     "clipped_actions": int(res.clipped[0, i]),
+                     "clipped_actions_total": int(self._clipped_total[i])}
+                 for i, a in enumerate(agents)}
+        if term or trunc:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state (float32): every agent's observation in agent order, then x, y, psi, v.
+
+        Shape (N * D + 4 N,); x, y [m], psi [rad] (the integrated heading, not wrapped),
+        v [m/s], each (N,) in agent order. Lies in :attr:`state_space`.
+        """
+        if self._obs is None or self._state is None:
+            raise RuntimeError("state() called before reset()")
+        q = self._state.q[:, 0]
+        poses = np.concatenate([q[X], q[Y], q[PSI], q[V]]).astype(np.float32)
+        np.nan_to_num(poses, copy=False, nan=0.0)
+        return np.concatenate([self._obs[0].ravel(), poses])
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame for ``"rgb_array"``; shows the window for ``"human"`` (returns None)."""
+        return self._renderer.render(self._state, self._frame)
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    def action_from_command(self, accel: Any, yaw_rate: Any) -> np.ndarray:
+        """Normalised action(s) (..., 2) float32 for physical commands a [m/s^2], r [rad/s].
+
+        The inverse of the env's action scaling (``core.normalise_command``);
+        commands beyond the vehicle limits are clipped to the box here, so they are
+        not counted as clipped by :meth:`step`. Use it to drive the env with a
+        controller that outputs physical commands:
+        ``env.step({a: env.action_from_command(acc[i], r[i]) for i, a in enumerate(env.agents)})``.
+        """
+        return self.task.core.normalise_command(accel, yaw_rate).astype(np.float32)
+
+
+def parallel_env(scenario: str | Scenario = "paper", **kwargs: Any) -> CoordPFParallelEnv:
+    """``CoordPFParallelEnv(scenario, **kwargs)``: the short way in."""
+    return CoordPFParallelEnv(scenario, **kwargs)
+
+
+def env(scenario: str | Scenario = "paper", **kwargs: Any) -> AECEnv:
+    """The same env through PettingZoo's Parallel-to-AEC conversion (PettingZoo's ``env``)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, **kwargs))
+
+
+# --------------------------------------------------------------------------- docstring
+def _indent(text: str, n: int = 4) -> str:
+    return "\n".join((" " * n + line) if line.strip() else "" for line in text.splitlines())
+
+
+@functools.lru_cache(maxsize=1)
+def _class_doc() -> str:
+    reward_doc = (_reward_module.__doc__ or "").strip()
+    return f"""Coordinated path following of N unicycle vehicles, as a PettingZoo ParallelEnv.
+
+## Description
+A leader (``vehicle_0``) follows a baseline path; followers ``vehicle_1`` ..
+``vehicle_{{N-1}}`` follow parallel paths offset along its left normal (SPEC S3) and
+coordinate with the leader through the leader's target position only (S4). Each
+vehicle is a unicycle with speed as a state (S1), tracking its own virtual target
+(S2). Every agent acts at once, every ``dt``; one world of the batched
+:class:`~coordpf_env.task.FleetTask`.
+
+## Action Space
+``Box(-1, 1, (2,), float32)`` per agent: (normalised acceleration, normalised yaw
+rate), scaled by the scenario's limits to a = u_0 a_max [m/s^2], r = u_1 r_max
+[rad/s]. Components outside the box are clipped; their count is in
+``infos[agent]["clipped_actions"]`` (this step) and ``["clipped_actions_total"]``.
+NaN/inf, a wrong shape, a missing or an unknown agent id raise ``ValueError``.
+Physical commands go through :meth:`action_from_command`.
+
+## Observation Space
+``Box(low, high, (D,), float32)`` per agent, D = 10 (D = {MINIMAL_DIM} with
+``minimal_obs=True``: the first four entries, the paper's error space). Values are
+clipped to the bounds, which depend on the scenario; for the ``paper`` preset
+(``observation_table(name)`` prints any preset's):
+
+{_indent(observation_table("paper"), 0)}
+
+``state()`` is the global state for centralised critics: every agent's observation
+in agent order, then x, y [m], psi [rad] and v [m/s] of every vehicle (float32,
+``state_space``).
+
+## Rewards
+Dense, per agent, every step, in [-sum(weights), 0]; the weighted terms are in
+``infos[agent]["reward_terms"]`` (they sum to the reward). From
+:mod:`coordpf_env.reward`:
+
+{_indent(reward_doc, 4)}
+
+## Starting State
+From ``scenario.start``: :class:`~coordpf_env.scenario.FixedStart` (explicit poses;
+the ``paper`` preset) or :class:`~coordpf_env.scenario.RandomStart` (ranges around
+the formation slots), each target at its vehicle's projection on its own path. The
+random draws come from the env's one ``np.random.Generator``, re-seeded by
+``reset(seed=...)`` and kept otherwise.
+
+## Episode End
+- Termination, all agents together: any vehicle's |s_e| or |y_e| exceeds
+  ``scenario.corridor``, or the state is not finite.
+- Truncation, all agents together: ``scenario.max_steps = horizon / dt`` steps
+  (``max_cycles`` sets it in steps).
+After either, ``agents`` is empty until the next ``reset``.
+
+## Arguments
+- ``scenario``: a preset name ({", ".join(sorted(SCENARIOS))}) or a
+  :class:`~coordpf_env.scenario.Scenario`. Default ``"paper"``.
+- ``render_mode``: ``None``, ``"human"`` (window) or ``"rgb_array"`` (uint8 H x W x 3).
+- ``minimal_obs``: observe only (s_e, y_e, psi_e, delta_s). Default False (the
+  reference controller needs the full observation).
+- ``max_cycles``: episode length in steps (sets ``horizon = max_cycles * dt``).
+- ``**overrides``: :class:`~coordpf_env.scenario.Scenario` fields, e.g.
+  ``horizon=30.0``, ``corridor=10.0``; a new fleet size on a random-start preset:
+  ``parallel_env("sine", offsets=(0.0, 4.0, -4.0), along_offsets=None)``.
+
+## Version History
+- v0 (``coordpf_v0``): initial version.
+"""
+
+
+CoordPFParallelEnv.__doc__ = _class_doc()

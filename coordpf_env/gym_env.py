@@ -1,0 +1,220 @@
+"""Gymnasium adapters over one world of :class:`~coordpf_env.task.FleetTask`.
+
+- :class:`FleetEnv` (``coordpf/Fleet-v0``): one centralised agent drives the whole
+  fleet: joint observation (N * D,) (agent-major: vehicle 0's D entries first) and
+  joint action (N * 2,); the reward is the **mean** of the N per-agent rewards, so it
+  stays in [-sum(weights), 0] whatever N.
+- :class:`SingleVehicleEnv` (``coordpf/SingleVehicle-v0``): vehicle ``vehicle`` is
+  learned; the others are driven by the reference controller
+  (:class:`baselines.LyapunovController`) acting on their own observations; the
+  reward is the learned vehicle's.
+
+Both: step rules, observation bounds and reward are FleetTask's (see
+:class:`~coordpf_env.env.CoordPFParallelEnv` for the tables); ``reset(seed=...)``
+seeds ``self.np_random`` through ``super().reset``, the one generator of the
+initial conditions; ``terminated`` (corridor left / non-finite state) and
+``truncated`` (horizon) are distinct; ``info["reward_terms"]`` holds the reward's
+weighted terms (they sum to the reward).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from coordpf_env.core import FleetState, Frame
+from coordpf_env.env import agent_ids, check_flag, resolve_scenario
+from coordpf_env.observation import MINIMAL_DIM
+from coordpf_env.policy import Policy
+from coordpf_env.render import RENDER_MODES, TaskRenderer
+from coordpf_env.scenario import Scenario
+from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
+
+
+class _TaskView(gym.Env[np.ndarray, np.ndarray]):
+    """Shared plumbing: task, state, rendering. Subclasses define spaces and step."""
+
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 20}
+
+    def _setup(self, scenario: str | Scenario, render_mode: str | None, minimal_obs: bool,
+               overrides: dict[str, Any], task_minimal: bool | None = None) -> None:
+        self.scenario = resolve_scenario(scenario, None, overrides)
+        self.minimal_obs = check_flag("minimal_obs", minimal_obs)
+        self.task = FleetTask(self.scenario, 1,
+                              self.minimal_obs if task_minimal is None else task_minimal)
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata,
+                         "render_fps": max(1, int(round(1.0 / self.scenario.dt)))}
+        self._renderer = TaskRenderer(self.scenario, render_mode, self.metadata["render_fps"])
+        self._state: FleetState | None = None
+        self._frame: Frame | None = None
+        self._obs: np.ndarray | None = None
+        self.last_step: StepResult | None = None
+
+    def _reset_task(self, seed: int | None) -> np.ndarray:
+        super().reset(seed=seed)
+        self._state, self._frame, self._obs = self.task.reset(self.np_random)
+        self.last_step = None
+        if self.render_mode == "human":
+            self.render()
+        return self._obs
+
+    def _step_task(self, action: np.ndarray) -> StepResult:
+        if self._state is None:
+            raise RuntimeError("step() called before reset()")
+        res = self.task.step(self._state, action)
+        self._state, self._frame, self._obs, self.last_step = res.state, res.frame, res.obs, res
+        if self.render_mode == "human":
+            self.render()
+        return res
+
+    @property
+    def sim_state(self) -> FleetState:
+        """The core state of the one world (after reset)."""
+        if self._state is None:
+            raise RuntimeError("the env has no state yet: call reset() first")
+        return self._state
+
+    @property
+    def frame(self) -> Frame:
+        """Derived quantities of the current state."""
+        if self._frame is None:
+            raise RuntimeError("the env has no state yet: call reset() first")
+        return self._frame
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame for ``"rgb_array"``; shows the window for ``"human"``."""
+        return self._renderer.render(self._state, self._frame)
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    def action_from_command(self, accel: Any, yaw_rate: Any) -> np.ndarray:
+        """Normalised action(s) (..., 2) float32 for physical a [m/s^2], r [rad/s] (clipped)."""
+        return self.task.core.normalise_command(accel, yaw_rate).astype(np.float32)
+
+
+class FleetEnv(_TaskView):
+    """Centralised fleet env: joint observation and joint action of all N vehicles.
+
+    Args:
+        scenario: preset name or :class:`~coordpf_env.scenario.Scenario`.
+        render_mode: ``None``, ``"human"`` or ``"rgb_array"``.
+        minimal_obs: per-vehicle observation (s_e, y_e, psi_e, delta_s) only.
+        **overrides: Scenario fields.
+
+    Observation ``Box((N * D,), float32)``: the per-agent observations of the
+    ParallelEnv, vehicle 0 first. Action ``Box(-1, 1, (N * 2,), float32)``: vehicle
+    i's normalised (acceleration, yaw rate) at entries 2i, 2i + 1. Reward: mean of
+    the per-agent rewards. ``info``: ``reward_terms`` (each the mean over vehicles),
+    ``agent_rewards`` (N,), ``delta_s`` (N,), ``formation_error`` (N,) [m],
+    ``clipped_actions`` (components clipped this step).
+    """
+
+    def __init__(self, scenario: str | Scenario = "paper", render_mode: str | None = None,
+                 minimal_obs: bool = False, **overrides: Any) -> None:
+        self._setup(scenario, render_mode, minimal_obs, overrides)
+        n = self.task.n_vehicles
+        self.agent_ids = agent_ids(n)
+        self.observation_space = spaces.Box(np.tile(self.task.obs_low, n),
+                                            np.tile(self.task.obs_high, n), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (n * ACTION_DIM,), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        obs = self._reset_task(seed)
+        err = self.task.core.formation_error(self.sim_state, self.frame)[0]
+        return obs[0].ravel(), {"delta_s": self.frame.delta_s[0].copy(), "formation_error": err}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        arr = np.asarray(action)
+        n = self.task.n_vehicles
+        if arr.shape != (n * ACTION_DIM,):
+            raise ValueError(f"the fleet action must have shape ({n * ACTION_DIM},) "
+                             f"(2 entries per vehicle), got shape {arr.shape}")
+        per = arr.reshape(n, ACTION_DIM)
+        for i, who in enumerate(self.agent_ids):
+            check_action(per[i], who)
+        res = self._step_task(per[None])
+        err = self.task.core.formation_error(res.state, res.frame)[0]
+        info = {"reward_terms": {k: float(np.mean(v[0])) for k, v in res.terms.items()},
+                "agent_rewards": res.reward[0].copy(), "delta_s": res.frame.delta_s[0].copy(),
+                "formation_error": err, "clipped_actions": int(np.sum(res.clipped[0]))}
+        return (res.obs[0].ravel(), float(np.mean(res.reward[0])), bool(res.terminated[0]),
+                bool(res.truncated[0]), info)
+
+
+class SingleVehicleEnv(_TaskView):
+    """One vehicle learned, the rest driven by the reference controller.
+
+    Args:
+        scenario: preset name or :class:`~coordpf_env.scenario.Scenario`.
+        vehicle: index of the learned vehicle (0 is the leader).
+        render_mode: ``None``, ``"human"`` or ``"rgb_array"``.
+        minimal_obs: the learned vehicle observes (s_e, y_e, psi_e, delta_s) only
+            (the controlled vehicles still read their full observations).
+        others: policy of the other vehicles (``predict`` on their (N, D) full
+            observations); default ``LyapunovController(limits=scenario.limits)``.
+        **overrides: Scenario fields.
+
+    Observation ``Box((D,), float32)`` and action ``Box(-1, 1, (2,), float32)`` of the
+    learned vehicle, as in the ParallelEnv; reward and ``info`` (``reward_terms``,
+    ``delta_s``, ``formation_error``, ``clipped_actions``) are that vehicle's.
+    """
+
+    def __init__(self, scenario: str | Scenario = "paper", vehicle: int = 0,
+                 render_mode: str | None = None, minimal_obs: bool = False,
+                 others: Policy | None = None, **overrides: Any) -> None:
+        self._setup(scenario, render_mode, minimal_obs, overrides, task_minimal=False)
+        n = self.task.n_vehicles
+        if not isinstance(vehicle, int | np.integer) or isinstance(vehicle, bool) \
+                or not 0 <= vehicle < n:
+            raise ValueError(f"vehicle must be an integer in [0, {n - 1}] (the scenario has "
+                             f"N = {n} vehicles), got {vehicle!r}")
+        self.vehicle = int(vehicle)
+        self.agent_id = agent_ids(n)[self.vehicle]
+        if others is None:
+            from baselines.lyapunov import LyapunovController
+
+            others = LyapunovController(limits=self.scenario.limits)
+        elif not isinstance(others, Policy):
+            raise ValueError(f"others must be a policy with predict(obs), got {others!r}")
+        self.others = others
+        self.obs_dim = MINIMAL_DIM if self.minimal_obs else self.task.obs_dim
+        self.observation_space = spaces.Box(self.task.obs_low[: self.obs_dim],
+                                            self.task.obs_high[: self.obs_dim], dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
+
+    def _own(self, obs: np.ndarray) -> np.ndarray:
+        return obs[0, self.vehicle, : self.obs_dim].copy()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        obs = self._reset_task(seed)
+        i = self.vehicle
+        err = self.task.core.formation_error(self.sim_state, self.frame)[0, i]
+        return self._own(obs), {"delta_s": float(self.frame.delta_s[0, i]),
+                                "formation_error": float(err)}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        arr = np.asarray(action)
+        check_action(arr, self.agent_id)
+        if arr.shape != (ACTION_DIM,):
+            raise ValueError(f"action for {self.agent_id} must have shape ({ACTION_DIM},), "
+                             f"got shape {arr.shape}")
+        if self._obs is None:
+            raise RuntimeError("step() called before reset()")
+        joint, _ = self.others.predict(self._obs[0], deterministic=True)
+        joint = np.array(joint, dtype=np.float64).reshape(self.task.n_vehicles, ACTION_DIM)
+        joint[self.vehicle] = arr
+        res = self._step_task(joint[None])
+        i = self.vehicle
+        err = self.task.core.formation_error(res.state, res.frame)[0, i]
+        info = {"reward_terms": {k: float(v[0, i]) for k, v in res.terms.items()},
+                "delta_s": float(res.frame.delta_s[0, i]), "formation_error": float(err),
+                "clipped_actions": int(res.clipped[0, i])}
+        return (self._own(res.obs), float(res.reward[0, i]), bool(res.terminated[0]),
+                bool(res.truncated[0]), info)

@@ -1,0 +1,278 @@
+"""What the ParallelEnv does: determinism, the reference controller through it, the soak,
+clipping, episode end, global state and rendering."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from baselines.lyapunov import LyapunovController
+from coordpf_env.env import CoordPFParallelEnv, parallel_env
+from coordpf_env.metrics import CONVERGED_DELTA_S, CONVERGED_PSI_E, CONVERGED_Y_E, episode_metrics
+from coordpf_env.render import make_snapshot, render_frame
+from coordpf_env.rollout import lyapunov_policy, rollout
+from coordpf_env.scenario import SCENARIOS, FixedStart
+from coordpf_env.simulate import simulate
+from coordpf_env.task import FleetTask
+
+PRESETS = sorted(SCENARIOS)
+
+
+def _random_actions(env: CoordPFParallelEnv, rng: np.random.Generator,
+                    scale: float = 1.0) -> dict[str, np.ndarray]:
+    return {a: rng.uniform(-scale, scale, 2).astype(np.float32) for a in env.agents}
+
+
+# --------------------------------------------------------------------------- determinism
+def _episode(name: str, seed: int, action_seed: int) -> list:
+    env = parallel_env(name, horizon=25.0)
+    rng = np.random.default_rng(action_seed)
+    obs, infos = env.reset(seed=seed)
+    record = [(obs, infos, env.state())]
+    while env.agents:
+        out = env.step(_random_actions(env, rng, 1.2))
+        record.append((*out, env.state()))
+    return record
+
+
+def _same(a: object, b: object) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, tuple | list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b)
+    return type(a) is type(b) and a == b
+
+
+@pytest.mark.parametrize("name", ["line", "fleet5", "waypoints"])
+def test_two_seeded_full_episodes_identical(name: str) -> None:
+    """Bit for bit over the whole episode (parallel_seed_test checks only one step)."""
+    one, two = _episode(name, 11, 3), _episode(name, 11, 3)
+    assert len(one) == 251  # reset + 250 steps to truncation
+    assert _same(one, two)
+    other = _episode(name, 12, 3)  # a different seed draws a different start
+    assert not np.array_equal(one[0][2], other[0][2])
+
+
+def test_reset_without_seed_keeps_the_generator() -> None:
+    a, b = parallel_env("circle"), parallel_env("circle")
+    first_a, _ = a.reset(seed=5)
+    second_a, _ = a.reset()
+    b.reset(seed=5)
+    second_b, _ = b.reset()
+    assert _same(second_a, second_b)
+    assert not np.array_equal(first_a["vehicle_0"], second_a["vehicle_0"])
+
+
+# --------------------------------------------------------------------------- reference controller
+@pytest.mark.parametrize("name", PRESETS)
+def test_reference_controller_through_env(name: str) -> None:
+    """Converges (issue-2 thresholds) and its S7 metrics equal the core-level simulation."""
+    env = parallel_env(name)
+    result = rollout(env, lyapunov_policy(env), seed=0)
+    m, traj = result.metrics, result.trajectory
+    assert traj.truncated and not traj.terminated
+    assert m["success"] == 1.0 and math.isfinite(m["convergence_time"])
+    assert np.all(np.abs(traj.y_e[-1]) < CONVERGED_Y_E)
+    assert np.all(np.abs(traj.psi_e[-1]) < CONVERGED_PSI_E)
+    assert np.all(np.abs(traj.delta_s[-1]) < CONVERGED_DELTA_S)
+    assert m["formation_final"] < 0.1
+    ref = episode_metrics(simulate(SCENARIOS[name], LyapunovController(
+        limits=SCENARIOS[name].limits), seed=0))
+    assert m.keys() == ref.keys()
+    for key, value in ref.items():
+        assert m[key] == value or abs(m[key] - value) <= 1e-12, key
+
+
+def test_rollout_records_the_env_episode() -> None:
+    env = parallel_env("sine", max_cycles=40)
+    result = rollout(env, lyapunov_policy("sine"), seed=2)
+    traj = result.trajectory
+    assert traj.x.shape == (41, 2) and traj.accel.shape == (40, 2)
+    assert traj.truncated
+    assert result.metrics["return"] == pytest.approx(float(np.sum(traj.reward)))
+
+
+# --------------------------------------------------------------------------- soak
+def test_vectorised_soak_100k_steps() -> None:
+    """102,400 random-action world-steps over every preset (FleetTask with 16 worlds,
+    auto-reset): observations finite and inside the env's box, rewards bounded."""
+    steps = 0
+    for name in PRESETS:
+        sc = SCENARIOS[name]
+        task = FleetTask(sc, 16)
+        env_space = parallel_env(name).observation_space("vehicle_0")
+        assert np.array_equal(task.obs_low, env_space.low)
+        assert np.array_equal(task.obs_high, env_space.high)
+        rng = np.random.default_rng(1)
+        state, _, obs = task.reset(rng)
+        bias = rng.uniform(-1.0, 1.0, (16, sc.n_vehicles, 2))  # persistent, drifts far
+        worst = -sum(dataclasses.astuple(sc.reward))
+        for _ in range(800):
+            res = task.step(state, bias + rng.normal(0.0, 0.6, bias.shape))
+            obs = res.obs
+            assert obs.dtype == np.float32
+            assert np.all(np.isfinite(obs))
+            assert np.all(obs >= task.obs_low) and np.all(obs <= task.obs_high)
+            assert np.all(res.reward <= 0.0) and np.all(res.reward >= worst - 1e-9)
+            done = res.terminated | res.truncated
+            state = res.state
+            task.core.reset_worlds(state, done, rng)
+            bias[done] = rng.uniform(-1.0, 1.0, bias[done].shape)
+            steps += 16
+    assert steps >= 100_000
+
+
+def test_env_level_soak() -> None:
+    """Random actions (some outside the box) through the env: obs and state in their spaces."""
+    rng = np.random.default_rng(7)
+    for name in PRESETS:
+        env = parallel_env(name, max_cycles=100)
+        env.reset(seed=int(rng.integers(1 << 30)))
+        for _ in range(250):
+            if not env.agents:
+                env.reset()
+            obs, rew, *_ = env.step(_random_actions(env, rng, 1.5))
+            for a, o in obs.items():
+                assert o in env.observation_space(a), (name, a, o)
+                assert math.isfinite(rew[a])
+            assert env.state() in env.state_space
+
+
+# --------------------------------------------------------------------------- step details
+def test_clipping_counted_and_applied() -> None:
+    env, twin = parallel_env("line"), parallel_env("line")
+    env.reset(seed=0)
+    twin.reset(seed=0)
+    acts = {"vehicle_0": np.array([1.5, -2.0]), "vehicle_1": np.array([0.5, 1.0]),
+            "vehicle_2": np.array([-1.0001, 0.0])}
+    clipped = {a: np.clip(v, -1.0, 1.0) for a, v in acts.items()}
+    obs, _, _, _, infos = env.step(acts)
+    obs_twin, _, _, _, infos_twin = twin.step(clipped)
+    assert [infos[a]["clipped_actions"] for a in env.possible_agents] == [2, 0, 1]
+    assert [infos_twin[a]["clipped_actions"] for a in env.possible_agents] == [0, 0, 0]
+    assert _same(obs, obs_twin)  # the clipped action is what was applied
+    _, _, _, _, infos = env.step(acts)
+    assert [infos[a]["clipped_actions_total"] for a in env.possible_agents] == [4, 0, 2]
+    _, infos = env.reset()
+    assert all(i["clipped_actions_total"] == 0 for i in infos.values())
+
+
+def test_reward_terms_and_infos() -> None:
+    env = parallel_env("fleet5")
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    weights = dataclasses.astuple(env.scenario.reward)
+    for _ in range(20):
+        _, rewards, _, _, infos = env.step(_random_actions(env, rng))
+        for i, a in enumerate(env.possible_agents):
+            terms = infos[a]["reward_terms"]
+            assert set(terms) == {"cross_track", "heading", "along_track", "coordination",
+                                  "speed", "effort"}
+            assert sum(terms.values()) == pytest.approx(rewards[a], abs=1e-12)
+            assert -sum(weights) <= rewards[a] <= 0.0
+            assert infos[a]["delta_s"] == env.frame.delta_s[0, i]
+            err = env.task.core.formation_error(env.sim_state, env.frame)[0, i]
+            assert infos[a]["formation_error"] == err
+    assert infos["vehicle_0"]["delta_s"] == 0.0
+
+
+def test_termination_all_agents_together() -> None:
+    start = FixedStart(positions=((0.0, 0.0), (0.0, 5.0), (0.0, -5.0)),
+                       headings=(math.pi / 2,) * 3, speeds=(1.0,) * 3)
+    env = parallel_env("line", start=start, corridor=4.0)
+    env.reset(seed=0)
+    push = {a: np.array([1.0, 0.0], dtype=np.float32) for a in env.agents}
+    steps = 0
+    while env.agents and steps < 100:
+        _, _, term, trunc, _ = env.step(push)
+        steps += 1
+    assert steps < 100  # left the 4 m corridor long before the horizon
+    assert all(term.values()) and len(term) == 3
+    assert not any(trunc.values())
+    assert env.agents == []
+
+
+def test_truncation_at_horizon() -> None:
+    env = parallel_env("paper", max_cycles=5)
+    env.reset()
+    zero = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
+    for k in range(5):
+        _, _, term, trunc, _ = env.step(zero)
+        assert not any(term.values())
+        assert all(trunc.values()) == (k == 4)
+    assert env.agents == []
+
+
+def test_global_state() -> None:
+    env = parallel_env("racetrack")
+    env.reset(seed=4)
+    obs, *_ = env.step({a: np.array([0.3, -0.2], dtype=np.float32) for a in env.agents})
+    s = env.state()
+    n, d = env.task.n_vehicles, env.task.obs_dim
+    assert s.dtype == np.float32 and s.shape == env.state_space.shape
+    assert s in env.state_space
+    assert np.array_equal(s[: n * d], np.concatenate([obs[a] for a in env.possible_agents]))
+    q = env.sim_state.q[:, 0]
+    assert np.array_equal(s[n * d:], q[:4].ravel().astype(np.float32))
+
+
+def test_action_from_command_matches_controller() -> None:
+    env = parallel_env("paper")
+    obs, _ = env.reset()
+    ctrl = LyapunovController(limits=env.scenario.limits)
+    batch = np.stack([obs[a] for a in env.agents])
+    a, r = ctrl.command(batch)
+    assert np.array_equal(env.action_from_command(a, r), ctrl.predict(batch)[0])
+    lim = env.scenario.limits
+    assert np.allclose(env.action_from_command(0.5 * lim.a_max, -0.25 * lim.r_max), [0.5, -0.25])
+    assert env.action_from_command(3.0 * lim.a_max, 0.0)[0] == 1.0
+
+
+# --------------------------------------------------------------------------- rendering
+def test_rgb_array_frames_change_when_vehicles_move() -> None:
+    env = parallel_env("paper", render_mode="rgb_array")
+    obs, _ = env.reset()
+    first = env.render()
+    assert isinstance(first, np.ndarray) and first.dtype == np.uint8
+    assert first.ndim == 3 and first.shape[2] == 3
+    policy = lyapunov_policy(env)
+    for _ in range(100):
+        act, _ = policy.predict(np.stack([obs[a] for a in env.agents]))
+        obs, *_ = env.step({a: act[i] for i, a in enumerate(env.agents)})
+    later = env.render()
+    assert later.shape == first.shape and np.any(later != first)
+    # the same snapshot gives the same pixels; moving the vehicles alone changes them
+    snap = make_snapshot(env.scenario, env._renderer.paths, env.sim_state, env.frame)
+    assert np.array_equal(render_frame(snap), render_frame(snap))
+    moved = dataclasses.replace(snap, x=snap.x + 5.0)
+    assert np.any(render_frame(moved) != render_frame(snap))
+
+
+def test_human_mode_headless() -> None:
+    env = parallel_env("circle", render_mode="human", max_cycles=3)
+    env.reset(seed=0)
+    assert env.render() is None
+    while env.agents:
+        env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
+    env.close()
+    env.close()
+
+
+def test_render_needs_matplotlib(monkeypatch: pytest.MonkeyPatch) -> None:
+    env = parallel_env("line", render_mode="rgb_array")
+    env.reset(seed=0)
+    for mod in ("matplotlib", "matplotlib.figure", "matplotlib.backends.backend_agg"):
+        monkeypatch.setitem(sys.modules, mod, None)
+    with pytest.raises(ImportError, match=r"pip install 'coordpf\[render\]'"):
+        env.render()
+
+
+def test_render_before_reset() -> None:
+    with pytest.raises(RuntimeError, match="reset"):
+        parallel_env("line", render_mode="rgb_array").render()
