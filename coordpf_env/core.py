@@ -158,12 +158,17 @@ class FleetCore:
 
     # ------------------------------------------------------------------ dynamics
     def derivative(self, q: FloatArray, accel: FloatArray, yaw_rate: FloatArray,
-                   out: FloatArray | None = None) -> FloatArray:
-        """The vector field dq/dt at state rows ``q`` (5, W, N) under a held command."""
+                   out: FloatArray | None = None,
+                   heading_trig: tuple[FloatArray, FloatArray] | None = None) -> FloatArray:
+        """The vector field dq/dt at state rows ``q`` (5, W, N) under a held command.
+
+        ``heading_trig`` optionally supplies (cos psi, sin psi) of ``q`` when the caller
+        already has them (the RK4 step does).
+        """
         x, y, psi, v, sigma = q
         p = self.path.pose(sigma)
         px, py = offset_point(p.x, p.y, p.cos_theta, p.sin_theta, self.d)
-        cpsi, spsi = np.cos(psi), np.sin(psi)
+        cpsi, spsi = heading_trig if heading_trig is not None else (np.cos(psi), np.sin(psi))
         s_e, _, cos_pe, _ = frenet_errors(x, y, cpsi, spsi, px, py, p.cos_theta, p.sin_theta)
         if out is None:
             out = np.empty_like(q)
@@ -186,16 +191,24 @@ class FleetCore:
         """Advance every world by one control period (RK4, command held). Returns a new state."""
         a, r = self.clip_command(accel, yaw_rate)
         a = np.broadcast_to(a, state.q.shape[1:])
+        r = np.broadcast_to(r, state.q.shape[1:])
         h = self.scenario.dt / self.scenario.substeps
         q = state.q.copy()
         k = np.empty((4, *q.shape))
         tmp = np.empty_like(q)
+        # psi' = r is constant over the step, so the RK4 stage headings are psi, psi + r h/2
+        # (twice) and psi + r h: their cosines and sines follow by angle addition.
+        ch, sh = np.cos(0.5 * h * r), np.sin(0.5 * h * r)
+        cf, sf = 1.0 - 2.0 * sh * sh, 2.0 * sh * ch  # cos, sin of r h
         for _ in range(self.scenario.substeps):
-            self.derivative(q, a, r, out=k[0])
+            c0, s0 = np.cos(q[PSI]), np.sin(q[PSI])
+            half = (c0 * ch - s0 * sh, s0 * ch + c0 * sh)
+            trig = ((c0, s0), half, half, (c0 * cf - s0 * sf, s0 * cf + c0 * sf))
+            self.derivative(q, a, r, out=k[0], heading_trig=trig[0])
             for i, c in ((1, 0.5 * h), (2, 0.5 * h), (3, h)):
                 np.multiply(k[i - 1], c, out=tmp)
                 tmp += q
-                self.derivative(tmp, a, r, out=k[i])
+                self.derivative(tmp, a, r, out=k[i], heading_trig=trig[i])
             k[1] += k[2]  # q += h/6 (k1 + 2 k2 + 2 k3 + k4)
             k[1] *= 2.0
             k[1] += k[0]

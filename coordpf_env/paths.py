@@ -189,6 +189,14 @@ class Circle(Path):
     def lap_turn(self) -> float:
         return self.direction * TWO_PI
 
+    def pose(self, sigma: ArrayLike) -> Pose:
+        s = np.asarray(sigma, dtype=np.float64)
+        dirn = self.direction
+        phi = self.start_angle + (dirn / self.radius) * s
+        cp, sp = np.cos(phi), np.sin(phi)
+        return Pose(self.center[0] + self.radius * cp, self.center[1] + self.radius * sp,
+                    -dirn * sp, dirn * cp, np.full_like(s, dirn / self.radius))
+
     def evaluate(self, sigma: ArrayLike) -> PathSample:
         s = np.asarray(sigma, dtype=np.float64)
         dirn = self.direction
