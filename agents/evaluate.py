@@ -1,0 +1,144 @@
+"""``coordpf eval``: any policy through the ParallelEnv rollout loop, with the S7 metrics.
+
+    coordpf eval --policy runs/NAME|lyapunov|lyapunov:gamma=0.1|zero|random \\
+                 --scenario paper [--episodes K] [--seed S] [--json FILE]
+
+Episode e is ``rollout(env, policy, seed=S + e)`` on a
+:class:`~coordpf_env.env.CoordPFParallelEnv` of the scenario (the loop every
+benchmark uses); the table shows each S7 metric's mean, standard deviation, min
+and max over the episodes. A PPO run is evaluated on the observation it was
+trained with (full or minimal).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from coordpf_env.policy import Policy
+from coordpf_env.scenario import SCENARIOS, Scenario, get_scenario
+
+#: metrics shown first (lower is better, except success and return)
+HEADLINE = ("formation_rms", "formation_rms_last_half", "formation_final", "y_e_rms",
+            "psi_e_rms", "delta_s_rms", "delta_s_final", "convergence_time", "effort",
+            "saturation_fraction", "return", "success", "terminated")
+
+
+@dataclass
+class Evaluation:
+    """Metrics of several episodes of one policy on one scenario."""
+
+    scenario: str
+    episodes: list[dict[str, float]]
+
+    @property
+    def mean(self) -> dict[str, float]:
+        """Mean of each metric over the episodes (inf stays inf)."""
+        return {k: float(np.mean([e[k] for e in self.episodes])) for k in self.episodes[0]}
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """mean, std, min, max of each metric."""
+        out = {}
+        for k in self.episodes[0]:
+            v = np.array([e[k] for e in self.episodes])
+            finite = np.isfinite(v).all()
+            out[k] = {"mean": float(np.mean(v)), "std": float(np.std(v)) if finite else math.nan,
+                      "min": float(np.min(v)), "max": float(np.max(v))}
+        return out
+
+
+def evaluate(policy: Policy, scenario: str | Scenario, episodes: int = 1, seed: int = 0,
+             minimal_obs: bool | None = None) -> Evaluation:
+    """Run ``episodes`` seeded rollouts (seeds ``seed .. seed + episodes - 1``).
+
+    Each episode's entry is its S7 metrics plus ``terminated`` (1.0 if it ended by
+    leaving the corridor or a non-finite state, else 0.0).
+
+    Args:
+        policy: any :class:`~coordpf_env.policy.Policy`.
+        scenario: preset name or Scenario.
+        episodes: K >= 1.
+        seed: seed of the first episode.
+        minimal_obs: observation layout; default: the policy's own
+            (``policy.minimal_obs`` for a PPO policy), else the full observation.
+    """
+    from coordpf_env.env import CoordPFParallelEnv
+    from coordpf_env.rollout import rollout
+
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    sc = get_scenario(scenario)
+    minimal = bool(getattr(policy, "minimal_obs", False)) if minimal_obs is None else minimal_obs
+    env = CoordPFParallelEnv(sc, minimal_obs=minimal)
+    results = []
+    for e in range(episodes):
+        out = rollout(env, policy, seed=seed + e)
+        results.append({**out.metrics, "terminated": float(out.trajectory.terminated)})
+    env.close()
+    return Evaluation(sc.name, results)
+
+
+def format_table(evaluation: Evaluation, title: str = "") -> str:
+    """Markdown table of the S7 metrics (headline metrics first, then per vehicle)."""
+    summary = evaluation.summary()
+    keys = [k for k in HEADLINE if k in summary] + sorted(k for k in summary if k not in HEADLINE)
+    lines = [title] if title else []
+    lines += ["| metric | mean | std | min | max |", "|---|---:|---:|---:|---:|"]
+    for k in keys:
+        s = summary[k]
+        lines.append(f"| {k} | {s['mean']:.4g} | {s['std']:.3g} | {s['min']:.4g} | "
+                     f"{s['max']:.4g} |")
+    return "\n".join(lines)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="coordpf eval",
+                                description="Evaluate a policy with the S7 metrics.")
+    p.add_argument("--policy", required=True,
+                   help="lyapunov[:gain=value,...], zero, random[:seed=N], or a run directory")
+    p.add_argument("--scenario", default="paper", help=f"preset, one of {sorted(SCENARIOS)}")
+    p.add_argument("--episodes", type=int, default=1, help="episodes (seeds S .. S+K-1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    p.add_argument("--json", type=FsPath, default=None, help="also write the metrics here")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``coordpf eval``."""
+    from agents.policies import load_policy
+
+    args = build_parser().parse_args(list(argv) if argv is not None else None)
+    try:
+        policy = load_policy(args.policy, args.scenario)
+        result = evaluate(policy, args.scenario, args.episodes, args.seed)
+    except ValueError as err:
+        print(f"coordpf eval: {err}", file=sys.stderr)
+        return 2
+    print(format_table(result, f"policy {args.policy} on {result.scenario}: {args.episodes} "
+                               f"episode(s), seeds {args.seed}..{args.seed + args.episodes - 1}"))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(_jsonable(
+            {"policy": args.policy, "scenario": result.scenario, "seed": args.seed,
+             "episodes": result.episodes, "summary": result.summary()}), indent=2))
+    return 0

@@ -1,0 +1,386 @@
+"""Vectorised views of the batched task: many worlds stepped together, one rng per world.
+
+:class:`WorldBatch` is the shared machinery of every vector env of the project (this
+module's Gymnasium vector envs and the SB3 ``VecEnv`` of ``agents.vec_env``): W worlds
+of one :class:`~coordpf_env.task.FleetTask` stepped by one batched call, restarted
+world by world.
+
+Seeding (the contract the equivalence tests check): world k owns its own
+``np.random.Generator``. Seeding world k with the integer ``s_k`` makes it
+``np.random.default_rng(s_k)`` and every initial condition of world k (first episode
+and every auto-reset after it) is drawn from that generator with
+``core.initial_state(rng_k, 1)`` -- exactly what a single-world env
+(``CoordPFParallelEnv``, ``FleetEnv``) draws after ``reset(seed=s_k)`` followed by
+unseeded resets. So W worlds of a vector env step the same trajectories as W
+independent single-world envs seeded ``s_0 .. s_{W-1}`` under the same actions.
+Unseeded worlds start from fresh OS entropy (``np.random.SeedSequence().spawn``),
+never from numpy's global state.
+
+The Gymnasium vector envs (``FleetVectorEnv``, ``SingleVehicleVectorEnv``) follow
+Gymnasium's rule for integer seeds: ``reset(seed=s)`` seeds sub-env i with ``s + i``.
+They use next-step autoreset (``AutoresetMode.NEXT_STEP``, Gymnasium's default and the
+mode every Gymnasium vector wrapper supports): the step that ends a world returns its
+final observation; the next step ignores that world's action and returns its first
+observation of a new episode with zero reward.
+
+No torch or stable-baselines3 import here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from coordpf_env.core import FleetState
+from coordpf_env.env import agent_ids, check_flag, resolve_scenario
+from coordpf_env.observation import MINIMAL_DIM
+from coordpf_env.policy import Policy
+from coordpf_env.scenario import Scenario
+from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
+
+Seeds = Sequence[int | None]
+
+
+def _check_seed(seed: Any, name: str) -> int | None:
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"{name} must be None or an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
+class WorldBatch:
+    """W worlds of one task, their state and one generator per world.
+
+    Args:
+        task: the step rules (``task.num_worlds`` is W).
+    """
+
+    def __init__(self, task: FleetTask) -> None:
+        self.task = task
+        self.core = task.core
+        self.num_worlds = task.num_worlds
+        self.n_vehicles = task.n_vehicles
+        self.rngs = [np.random.default_rng(s) for s in
+                     np.random.SeedSequence().spawn(self.num_worlds)]
+        self.state: FleetState | None = None
+
+    def seed(self, seeds: Seeds) -> None:
+        """Re-seed world k with ``seeds[k]`` where it is not None (W entries)."""
+        if len(seeds) != self.num_worlds:
+            raise ValueError(f"seeds must have one entry per world ({self.num_worlds}), "
+                             f"got {len(seeds)}")
+        for k, s in enumerate(seeds):
+            s = _check_seed(s, f"seeds[{k}]")
+            if s is not None:
+                self.rngs[k] = np.random.default_rng(s)
+
+    def initial(self, worlds: np.ndarray) -> FleetState:
+        """Fresh initial states of ``worlds`` (indices), each drawn from its own generator."""
+        q = np.empty((5, len(worlds), self.n_vehicles))
+        for j, k in enumerate(worlds):  # loop over restarted worlds only, not vehicles
+            q[:, j] = self.core.initial_state(self.rngs[k], 1).q[:, 0]
+        n = len(worlds)
+        return FleetState(q, np.zeros(n), np.zeros(n, dtype=np.int64))
+
+    def reset(self) -> np.ndarray:
+        """Start every world: the observation (W, N, D) float32."""
+        self.state = self.initial(np.arange(self.num_worlds))
+        return self.task.observe(self.core.frame(self.state))
+
+    def restart(self, state: FleetState, worlds: np.ndarray) -> np.ndarray:
+        """Re-draw ``worlds`` of ``state`` in place; their new observation (k, N, D)."""
+        fresh = self.initial(worlds)
+        state.q[:, worlds] = fresh.q
+        state.t[worlds] = 0.0
+        state.steps[worlds] = 0
+        return self.task.observe(self.core.frame(fresh))
+
+
+# --------------------------------------------------------------------------- Gymnasium
+def _vector_seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
+    """Gymnasium's rule: None -> unseeded, int s -> s + i, or one seed per sub-env."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        base = _check_seed(seed, "seed")
+        assert base is not None
+        return [base + i for i in range(n)]
+    if isinstance(seed, str | bytes) or not isinstance(seed, Sequence) or len(seed) != n:
+        raise ValueError(f"seed must be None, an integer or a list of num_envs = {n} seeds, "
+                         f"got {seed!r}")
+    return [_check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
+
+
+def _add(infos: dict[str, Any], key: str, values: Any, mask: np.ndarray) -> None:
+    """Gymnasium's vector info layout: ``infos[key]`` batched, ``infos['_' + key]`` the mask."""
+    infos[key] = values
+    infos["_" + key] = mask
+
+
+class _TaskVectorEnv(VectorEnv):
+    """Shared plumbing of the Gymnasium vector envs: W worlds, next-step autoreset."""
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20,
+                                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def _setup(self, num_envs: int, scenario: str | Scenario, render_mode: str | None,
+               max_episode_steps: int | None, overrides: dict[str, Any],
+               task_minimal: bool) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) \
+                or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array' for a vector env, "
+                             f"got {render_mode!r}")
+        self.scenario = resolve_scenario(scenario, max_episode_steps, overrides)
+        self.num_envs = int(num_envs)
+        self.task = FleetTask(self.scenario, self.num_envs, task_minimal)
+        self.worlds = WorldBatch(self.task)
+        self.n_vehicles = self.task.n_vehicles
+        self.agent_ids = agent_ids(self.n_vehicles)
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata,
+                         "render_fps": max(1, int(round(1.0 / self.scenario.dt)))}
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._obs: np.ndarray | None = None  # (W, N, D) of the task
+        self._renderer: Any = None
+
+    def _finish_spaces(self) -> None:
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    # -- hooks of the two views
+    def _joint_action(self, actions: np.ndarray, live: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _view(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _step_infos(self, res: StepResult, live: np.ndarray, infos: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def _common_infos(self, err: np.ndarray, delta_s: np.ndarray, infos: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def _reward(self, res: StepResult) -> np.ndarray:
+        raise NotImplementedError
+
+    # -- API
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Restart every sub-env; ``seed``: None, an int (sub-env i gets seed + i) or a list."""
+        seeds = _vector_seeds(seed, self.num_envs)
+        if isinstance(seed, int | np.integer):
+            super().reset(seed=int(seed))
+        self.worlds.seed(seeds)
+        self._obs = self.worlds.reset()
+        self._autoreset[:] = False
+        state = self.worlds.state
+        assert state is not None
+        frame = self.task.core.frame(state)
+        infos: dict[str, Any] = {}
+        self._common_infos(self.task.core.formation_error(state, frame), frame.delta_s, infos)
+        return self._view(self._obs), infos
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, dict[str, Any]]:
+        """One step of every sub-env (next-step autoreset of those that ended before)."""
+        state = self.worlds.state
+        if state is None:
+            raise RuntimeError("step() called before reset()")
+        restart = self._autoreset
+        live = ~restart
+        act = self._joint_action(np.asarray(actions), live)
+        res = self.task.step(state, act)
+        obs, frame = res.obs, res.frame
+        reward = self._reward(res)
+        terminated, truncated = res.terminated, res.truncated
+        err = self.task.core.formation_error(res.state, frame)
+        delta_s = frame.delta_s
+        if restart.any():
+            ended = np.flatnonzero(restart)
+            obs[ended] = self.worlds.restart(res.state, ended)
+            fresh = self.task.core.frame(res.state)  # only the restarted rows are used
+            err = err.copy()
+            err[ended] = self.task.core.formation_error(res.state, fresh)[ended]
+            delta_s = np.where(restart[:, None], fresh.delta_s, delta_s)
+            reward = np.where(restart, 0.0, reward)
+            terminated = terminated & live
+            truncated = truncated & live
+        self.worlds.state = res.state
+        self._obs = obs
+        self._autoreset = terminated | truncated
+        infos: dict[str, Any] = {}
+        if live.any():  # keys only a step reports (a restarting sub-env reports reset infos)
+            self._step_infos(res, live, infos)
+        self._common_infos(err, delta_s, infos)
+        return self._view(obs), reward, terminated, truncated, infos
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One RGB frame per sub-env for ``render_mode='rgb_array'`` (None otherwise)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass "
+                            "render_mode='rgb_array' to the constructor")
+            return None
+        state = self.worlds.state
+        if state is None:
+            raise RuntimeError("render() needs a state: call reset() first")
+        if self._renderer is None:
+            from coordpf_env.render import TaskRenderer  # lazy: drawing library
+
+            self._renderer = TaskRenderer(self.scenario, "rgb_array", self.metadata["render_fps"])
+        frame = self.task.core.frame(state)
+        return tuple(self._renderer.frame(state, frame, w) for w in range(self.num_envs))
+
+    def _check_finite(self, per: np.ndarray, live: np.ndarray) -> None:
+        """ValueError naming the sub-env and vehicle of a non-finite live action."""
+        if per.dtype.kind not in "fiu":
+            raise ValueError(f"actions must be a numeric array, got dtype {per.dtype}")
+        finite = np.isfinite(per).all(axis=-1) | ~live[:, None]
+        if not finite.all():
+            w, i = (int(v[0]) for v in np.nonzero(~finite))
+            check_action(per[w, i], f"sub-env {w} ({self.agent_ids[i]})")
+
+
+class FleetVectorEnv(_TaskVectorEnv):
+    """W copies of :class:`~coordpf_env.gym_env.FleetEnv` as one batched Gymnasium vector env.
+
+    Same spaces, reward (mean over vehicles), episode ends and infos as a
+    ``gymnasium.vector.SyncVectorEnv`` of ``FleetEnv`` with next-step autoreset, and
+    the same trajectories under the same seeds and actions (see the module docstring).
+
+    Args:
+        num_envs: W.
+        scenario: preset name or :class:`~coordpf_env.scenario.Scenario`.
+        render_mode: None or ``"rgb_array"`` (``render()`` returns one frame per sub-env).
+        minimal_obs: per-vehicle observation (s_e, y_e, psi_e, delta_s) only.
+        max_episode_steps: horizon in steps (sets ``Scenario.horizon``), as ``make_vec`` passes.
+        **overrides: Scenario fields.
+    """
+
+    def __init__(self, num_envs: int = 1, scenario: str | Scenario = "paper",
+                 render_mode: str | None = None, minimal_obs: bool = False,
+                 max_episode_steps: int | None = None, **overrides: Any) -> None:
+        self.minimal_obs = check_flag("minimal_obs", minimal_obs)
+        self._setup(num_envs, scenario, render_mode, max_episode_steps, overrides,
+                    self.minimal_obs)
+        n = self.n_vehicles
+        self.single_observation_space = spaces.Box(np.tile(self.task.obs_low, n),
+                                                   np.tile(self.task.obs_high, n),
+                                                   dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (n * ACTION_DIM,), dtype=np.float32)
+        self._finish_spaces()
+
+    def _joint_action(self, actions: np.ndarray, live: np.ndarray) -> np.ndarray:
+        n = self.n_vehicles
+        if actions.shape != (self.num_envs, n * ACTION_DIM):
+            raise ValueError(f"actions must have shape (num_envs, N * 2) = ({self.num_envs}, "
+                             f"{n * ACTION_DIM}), got {actions.shape}")
+        per = actions.reshape(self.num_envs, n, ACTION_DIM)
+        self._check_finite(per, live)
+        return np.where(live[:, None, None], per, 0.0)  # restarting sub-envs ignore theirs
+
+    def _view(self, obs: np.ndarray) -> np.ndarray:
+        return obs.reshape(self.num_envs, -1)
+
+    def _reward(self, res: StepResult) -> np.ndarray:
+        return np.mean(res.reward, axis=1)
+
+    def _step_infos(self, res: StepResult, live: np.ndarray, infos: dict[str, Any]) -> None:
+        terms: dict[str, Any] = {}
+        for k, v in res.terms.items():
+            _add(terms, k, np.where(live, np.mean(v, axis=1), 0.0), live)
+        _add(infos, "reward_terms", terms, live)
+        _add(infos, "agent_rewards", np.where(live[:, None], res.reward, 0.0), live)
+        _add(infos, "clipped_actions", np.where(live, res.clipped.sum(axis=1), 0), live)
+
+    def _common_infos(self, err: np.ndarray, delta_s: np.ndarray, infos: dict[str, Any]) -> None:
+        every = np.ones(self.num_envs, dtype=bool)
+        _add(infos, "delta_s", np.array(delta_s), every)
+        _add(infos, "formation_error", np.array(err), every.copy())
+
+
+class SingleVehicleVectorEnv(_TaskVectorEnv):
+    """W copies of :class:`~coordpf_env.gym_env.SingleVehicleEnv` as one batched vector env.
+
+    Vehicle ``vehicle`` of every world is learned; the others are driven by the
+    reference controller on their own full observations (one batched ``predict``
+    over all worlds). Same spaces, reward, episode ends and infos as a
+    ``SyncVectorEnv`` of ``SingleVehicleEnv`` with next-step autoreset.
+
+    Args:
+        num_envs: W.
+        scenario: preset name or :class:`~coordpf_env.scenario.Scenario`.
+        vehicle: index of the learned vehicle (0 is the leader).
+        render_mode: None or ``"rgb_array"``.
+        minimal_obs: the learned vehicle observes (s_e, y_e, psi_e, delta_s) only.
+        others: policy of the other vehicles (``predict`` on (n, D) full observations);
+            default ``LyapunovController(limits=scenario.limits)``.
+        max_episode_steps: horizon in steps (sets ``Scenario.horizon``).
+        **overrides: Scenario fields.
+    """
+
+    def __init__(self, num_envs: int = 1, scenario: str | Scenario = "paper", vehicle: int = 0,
+                 render_mode: str | None = None, minimal_obs: bool = False,
+                 others: Policy | None = None, max_episode_steps: int | None = None,
+                 **overrides: Any) -> None:
+        self.minimal_obs = check_flag("minimal_obs", minimal_obs)
+        self._setup(num_envs, scenario, render_mode, max_episode_steps, overrides, False)
+        n = self.n_vehicles
+        if isinstance(vehicle, bool) or not isinstance(vehicle, int | np.integer) \
+                or not 0 <= vehicle < n:
+            raise ValueError(f"vehicle must be an integer in [0, {n - 1}] (the scenario has "
+                             f"N = {n} vehicles), got {vehicle!r}")
+        self.vehicle = int(vehicle)
+        self.agent_id = self.agent_ids[self.vehicle]
+        if others is None:
+            from baselines.lyapunov import LyapunovController
+
+            others = LyapunovController(limits=self.scenario.limits)
+        elif not isinstance(others, Policy):
+            raise ValueError(f"others must be a policy with predict(obs), got {others!r}")
+        self.others = others
+        self.obs_dim = MINIMAL_DIM if self.minimal_obs else self.task.obs_dim
+        self.single_observation_space = spaces.Box(self.task.obs_low[: self.obs_dim],
+                                                   self.task.obs_high[: self.obs_dim],
+                                                   dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
+        self._finish_spaces()
+
+    def _joint_action(self, actions: np.ndarray, live: np.ndarray) -> np.ndarray:
+        if actions.shape != (self.num_envs, ACTION_DIM):
+            raise ValueError(f"actions must have shape (num_envs, 2) = ({self.num_envs}, "
+                             f"{ACTION_DIM}), got {actions.shape}")
+        self._check_finite(actions[:, None], live)
+        assert self._obs is not None
+        n, d = self.n_vehicles, self._obs.shape[-1]
+        joint, _ = self.others.predict(self._obs.reshape(-1, d), deterministic=True)
+        joint = np.array(joint, dtype=np.float64).reshape(self.num_envs, n, ACTION_DIM)
+        joint[:, self.vehicle] = actions
+        return np.where(live[:, None, None], joint, 0.0)
+
+    def _view(self, obs: np.ndarray) -> np.ndarray:
+        return obs[:, self.vehicle, : self.obs_dim].copy()
+
+    def _reward(self, res: StepResult) -> np.ndarray:
+        return res.reward[:, self.vehicle].copy()
+
+    def _step_infos(self, res: StepResult, live: np.ndarray, infos: dict[str, Any]) -> None:
+        i = self.vehicle
+        terms: dict[str, Any] = {}
+        for k, v in res.terms.items():
+            _add(terms, k, np.where(live, v[:, i], 0.0), live)
+        _add(infos, "reward_terms", terms, live)
+        _add(infos, "clipped_actions", np.where(live, res.clipped[:, i], 0), live)
+
+    def _common_infos(self, err: np.ndarray, delta_s: np.ndarray, infos: dict[str, Any]) -> None:
+        every = np.ones(self.num_envs, dtype=bool)
+        _add(infos, "delta_s", delta_s[:, self.vehicle].copy(), every)
+        _add(infos, "formation_error", err[:, self.vehicle].copy(), every.copy())
