@@ -34,6 +34,23 @@ from coordpf_env.scenario import Scenario
 from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
 
 
+def learned_vehicle_and_others(scenario: Scenario, vehicle: Any,
+                               others: Policy | None) -> tuple[int, Policy]:
+    """Validate the learned vehicle's index; default the others to the reference controller."""
+    n = scenario.n_vehicles
+    if not isinstance(vehicle, int | np.integer) or isinstance(vehicle, bool) \
+            or not 0 <= vehicle < n:
+        raise ValueError(f"vehicle must be an integer in [0, {n - 1}] (the scenario has "
+                         f"N = {n} vehicles), got {vehicle!r}")
+    if others is None:
+        from baselines.lyapunov import LyapunovController
+
+        others = LyapunovController(limits=scenario.limits)
+    elif not isinstance(others, Policy):
+        raise ValueError(f"others must be a policy with predict(obs), got {others!r}")
+    return int(vehicle), others
+
+
 class _TaskView(gym.Env[np.ndarray, np.ndarray]):
     """Shared plumbing: task, state, rendering. Subclasses define spaces and step."""
 
@@ -169,20 +186,8 @@ class SingleVehicleEnv(_TaskView):
                  render_mode: str | None = None, minimal_obs: bool = False,
                  others: Policy | None = None, **overrides: Any) -> None:
         self._setup(scenario, render_mode, minimal_obs, overrides, task_minimal=False)
-        n = self.task.n_vehicles
-        if not isinstance(vehicle, int | np.integer) or isinstance(vehicle, bool) \
-                or not 0 <= vehicle < n:
-            raise ValueError(f"vehicle must be an integer in [0, {n - 1}] (the scenario has "
-                             f"N = {n} vehicles), got {vehicle!r}")
-        self.vehicle = int(vehicle)
-        self.agent_id = agent_ids(n)[self.vehicle]
-        if others is None:
-            from baselines.lyapunov import LyapunovController
-
-            others = LyapunovController(limits=self.scenario.limits)
-        elif not isinstance(others, Policy):
-            raise ValueError(f"others must be a policy with predict(obs), got {others!r}")
-        self.others = others
+        self.vehicle, self.others = learned_vehicle_and_others(self.scenario, vehicle, others)
+        self.agent_id = agent_ids(self.task.n_vehicles)[self.vehicle]
         self.obs_dim = MINIMAL_DIM if self.minimal_obs else self.task.obs_dim
         self.observation_space = spaces.Box(self.task.obs_low[: self.obs_dim],
                                             self.task.obs_high[: self.obs_dim], dtype=np.float32)

@@ -39,6 +39,7 @@ from gymnasium.vector.utils import batch_space
 
 from coordpf_env.core import FleetState
 from coordpf_env.env import agent_ids, check_flag, resolve_scenario
+from coordpf_env.gym_env import learned_vehicle_and_others
 from coordpf_env.observation import MINIMAL_DIM
 from coordpf_env.policy import Policy
 from coordpf_env.scenario import Scenario
@@ -333,20 +334,8 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
                  **overrides: Any) -> None:
         self.minimal_obs = check_flag("minimal_obs", minimal_obs)
         self._setup(num_envs, scenario, render_mode, max_episode_steps, overrides, False)
-        n = self.n_vehicles
-        if isinstance(vehicle, bool) or not isinstance(vehicle, int | np.integer) \
-                or not 0 <= vehicle < n:
-            raise ValueError(f"vehicle must be an integer in [0, {n - 1}] (the scenario has "
-                             f"N = {n} vehicles), got {vehicle!r}")
-        self.vehicle = int(vehicle)
+        self.vehicle, self.others = learned_vehicle_and_others(self.scenario, vehicle, others)
         self.agent_id = self.agent_ids[self.vehicle]
-        if others is None:
-            from baselines.lyapunov import LyapunovController
-
-            others = LyapunovController(limits=self.scenario.limits)
-        elif not isinstance(others, Policy):
-            raise ValueError(f"others must be a policy with predict(obs), got {others!r}")
-        self.others = others
         self.obs_dim = MINIMAL_DIM if self.minimal_obs else self.task.obs_dim
         self.single_observation_space = spaces.Box(self.task.obs_low[: self.obs_dim],
                                                    self.task.obs_high[: self.obs_dim],
