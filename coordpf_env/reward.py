@@ -29,6 +29,7 @@ Weights come from :class:`coordpf_env.scenario.RewardWeights`; the terms, the
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -41,6 +42,7 @@ SCALES = {"cross_track": 2.0, "heading": 0.5, "along_track": 2.0, "coordination"
 TERMS = ("alive", "cross_track", "heading", "along_track", "coordination", "speed", "effort")
 
 
+@functools.lru_cache(maxsize=64)
 def max_reward(weights: RewardWeights) -> float:
     """The per-step maximum sum(w) (the ``alive`` term); the minimum is 0."""
     return float(sum(dataclasses.astuple(weights)))

@@ -1,0 +1,289 @@
+"""The versioned evaluation suite: scenarios x seeded initial conditions.
+
+Suite ``v0`` is every preset of :data:`coordpf_env.scenario.SCENARIOS` plus the harder
+scenarios of :data:`HARD_SCENARIOS` (fleets of N = 2, 3, 5 and 8; a tight circle whose
+inner follower sits near the S3 regularity limit; large initial errors; vehicles out
+of order along the path; tight actuator limits), with :data:`CASES_PER_SCENARIO`
+seeded cases each. Every case runs under its scenario's own actuator limits.
+
+Seeds. One recorded master seed (:data:`MASTER_SEED`, stored in every results file)
+generates all case seeds through :class:`numpy.random.SeedSequence`: case ``i`` of
+scenario ``name`` uses ``SeedSequence(master, spawn_key=(crc32(name), i))``, so a case
+does not depend on which other scenarios the suite holds. Every evaluation seed is
+mapped into ``[EVAL_SEED_MIN, 2**63)``; training seeds (``coordpf train --seed``, and the
+per-world seeds derived from them) must lie below :data:`EVAL_SEED_MIN` =
+2**32 (:func:`check_training_seed`), so no evaluation episode starts from a training
+episode's draw. PPO is trained on :data:`TRAINING_PRESETS` (preset names, their own
+RandomStart distributions, training seeds; :data:`TRAINING_CURRICULUM`); the
+evaluation cases also cover scenarios no training run sees.
+
+Scenarios with a :class:`~coordpf_env.scenario.FixedStart` (the paper's) get their
+variety from the case seed too: case 0 is the preset's own start, case i > 0 moves
+each vehicle by up to :data:`FIXED_JITTER` (position [m], heading [rad]).
+
+A new case, scenario or generator rule is a new :data:`SUITE_VERSION`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from coordpf_env.paths import Circle, Line, Sinusoid, racetrack
+from coordpf_env.scenario import (
+    SCENARIOS,
+    FixedStart,
+    RandomStart,
+    Scenario,
+    VehicleLimits,
+    config_hash,
+)
+
+SUITE_VERSION = "v0"
+#: The recorded master seed of suite v0.
+MASTER_SEED = 20_250_905
+CASES_PER_SCENARIO = 20
+#: Evaluation seeds are >= this; training seeds must be below it.
+EVAL_SEED_MIN = 2**32
+#: FixedStart perturbation half-widths for cases i > 0: (position [m], heading [rad]).
+FIXED_JITTER = (3.0, 0.5)
+#: The PPO training curriculum (entries of ``coordpf train ppo``'s ``curriculum``): the
+#: RandomStart presets plus two wide-start variants on other paths than the suite's
+#: ``large_error`` and ``out_of_order``. Training seeds are < EVAL_SEED_MIN, so no
+#: training episode starts from an evaluation case's draw; the paper preset, the tight
+#: circle, N = 8, the N = 2 line and the tight limits are never trained on.
+TRAINING_CURRICULUM: tuple[str | dict, ...] = (
+    "line", "circle", "sine", "figure_eight", "racetrack", "fleet5", "waypoints",
+    {"scenario": "circle", "overrides": {
+        "corridor": 40.0,
+        "start": {"type": "RandomStart", "sigma0": [0.0, 188.0], "along": [-5.0, 5.0],
+                  "cross": [-12.0, 12.0], "heading": [-2.5, 2.5]}}},
+    {"scenario": "line", "overrides": {
+        "horizon": 100.0, "start": {"type": "RandomStart", "along": [-20.0, 20.0]}}},
+)
+#: Preset names the curriculum draws from.
+TRAINING_PRESETS: tuple[str, ...] = tuple(dict.fromkeys(
+    e if isinstance(e, str) else e["scenario"] for e in TRAINING_CURRICULUM))
+#: The config overlay of the shipped PPO policy (``coordpf train ppo --config FILE``):
+#: the curriculum, 8 worlds per curriculum entry, and PPO settings for a short budget.
+TRAINING_CONFIG: dict = {
+    "scenario": "line",
+    "curriculum": list(TRAINING_CURRICULUM),
+    "n_worlds": 8,
+    "checkpoint_freq": 0,
+    "ppo": {"n_steps": 128, "batch_size": 2048, "n_epochs": 10},
+    "eval": {"freq": 250_000, "episodes": 2, "at_start": False},
+}
+#: The two cases of the CI suite (scenario, case index), a subset of the full suite.
+MINI_CASES: tuple[tuple[str, int], ...] = (("circle", 0), ("circle", 1))
+SUITES = ("full", "mini")
+
+
+def _hard() -> dict[str, Scenario]:
+    """The harder scenarios of suite v0 (built from presets where one fits)."""
+    base = SCENARIOS
+    out = {
+        # SPEC S3 near the limit: inner follower at 1 - d kappa = 1 - 9/12 = 0.25
+        # (k_v must stay below 0.25 v1_d), an outer one at -4 m.
+        "tight_circle": Scenario(
+            name="tight_circle", path=Circle(center=(0.0, 0.0), radius=12.0),
+            offsets=(0.0, 9.0, -4.0), k_v=0.2,
+            start=RandomStart(sigma0=(0.0, 75.0), cross=(-2.0, 2.0)), horizon=100.0),
+        # large cross-track and heading errors (up to 15 m and 2.5 rad)
+        "large_error": dataclasses.replace(
+            base["sine"], name="large_error",
+            start=RandomStart(along=(-5.0, 5.0), cross=(-15.0, 15.0), heading=(-2.5, 2.5)),
+            corridor=40.0, horizon=100.0),
+        # followers start up to 25 m ahead of or behind their slot: out of order
+        "out_of_order": dataclasses.replace(
+            base["racetrack"], name="out_of_order",
+            start=RandomStart(sigma0=(0.0, 277.0), along=(-25.0, 25.0)), horizon=120.0),
+        # N = 8 on a wide stadium
+        "fleet8": Scenario(
+            name="fleet8", path=racetrack(straight=80.0, radius=40.0),
+            offsets=(0.0, 3.0, -3.0, 6.0, -6.0, 9.0, -9.0, 12.0), k_v=0.4,
+            start=RandomStart(sigma0=(0.0, 411.0)), horizon=100.0),
+        # N = 2 on a straight line (the smallest fleet, no curvature)
+        "pair_line": Scenario(
+            name="pair_line", path=Line(start=(0.0, 0.0), heading=0.3, length=150.0),
+            offsets=(0.0, 6.0), start=RandomStart(cross=(-5.0, 5.0)), horizon=80.0),
+        # tight actuator limits: a quarter of the default acceleration and yaw rate
+        "tight_limits": dataclasses.replace(
+            base["sine"], name="tight_limits", path=Sinusoid(amplitude=5.0, wavelength=100.0),
+            limits=VehicleLimits(a_max=0.25, r_max=0.25, v_max=1.8), horizon=100.0),
+    }
+    return out
+
+
+#: Harder scenarios of suite v0 (name -> Scenario); each uses its own limits.
+HARD_SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_hard())
+#: Every scenario of the full suite, presets first.
+SUITE_SCENARIOS: Mapping[str, Scenario] = MappingProxyType({**SCENARIOS, **HARD_SCENARIOS})
+
+
+@dataclass(frozen=True)
+class Case:
+    """One evaluation case: a scenario and the seed of its initial conditions.
+
+    Attributes:
+        scenario_name: the suite scenario it belongs to (table row group).
+        index: case number within the scenario.
+        seed: seed of the episode's ``np.random.Generator`` (>= EVAL_SEED_MIN).
+        scenario: the scenario run; it differs from the suite scenario only in
+            ``start`` (a jittered FixedStart), so all cases of a scenario share the
+            dynamics and can be simulated as one batch.
+    """
+
+    scenario_name: str
+    index: int
+    seed: int
+    scenario: Scenario
+
+    @property
+    def case_id(self) -> str:
+        return f"{self.scenario_name}/{self.index:02d}"
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A named, versioned list of cases and the scenarios they come from."""
+
+    name: str
+    version: str
+    master_seed: int
+    scenarios: Mapping[str, Scenario]
+    cases: tuple[Case, ...]
+
+    def by_scenario(self) -> dict[str, tuple[Case, ...]]:
+        """Cases grouped per scenario, in suite order."""
+        out: dict[str, list[Case]] = {}
+        for c in self.cases:
+            out.setdefault(c.scenario_name, []).append(c)
+        return {k: tuple(v) for k, v in out.items()}
+
+    def config_hashes(self) -> dict[str, str]:
+        """:func:`~coordpf_env.scenario.config_hash` of every scenario."""
+        return {k: config_hash(s) for k, s in self.scenarios.items()}
+
+
+def _check_int(name: str, value: object, low: int = 0) -> int:
+    if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def case_seed(master_seed: int, scenario_name: str, index: int) -> int:
+    """The evaluation seed of case ``index`` of ``scenario_name`` (see module docstring)."""
+    _check_int("master_seed", master_seed)
+    _check_int("index", index)
+    ss = np.random.SeedSequence(master_seed, spawn_key=(zlib.crc32(scenario_name.encode()), index))
+    hi, lo = (int(w) for w in ss.generate_state(2, np.uint32))
+    return EVAL_SEED_MIN + (((hi << 32) | lo) % (2**63 - EVAL_SEED_MIN))
+
+
+def check_training_seed(seed: int) -> int:
+    """Raise ValueError unless ``seed`` is a valid training seed (0 <= seed < EVAL_SEED_MIN)."""
+    s = _check_int("training seed", seed)
+    if s >= EVAL_SEED_MIN:
+        raise ValueError(f"training seed must be < {EVAL_SEED_MIN} (2**32; larger seeds are "
+                         f"reserved for evaluation cases), got {seed!r}")
+    return s
+
+
+def _jittered_start(start: FixedStart, seed: int) -> FixedStart:
+    """A FixedStart moved by up to FIXED_JITTER, drawn from its own generator."""
+    rng = np.random.default_rng(seed)
+    n = len(start.positions)
+    dpos = rng.uniform(-FIXED_JITTER[0], FIXED_JITTER[0], size=(n, 2))
+    dpsi = rng.uniform(-FIXED_JITTER[1], FIXED_JITTER[1], size=n)
+    return FixedStart(
+        positions=tuple((float(p[0] + d[0]), float(p[1] + d[1]))
+                        for p, d in zip(start.positions, dpos, strict=True)),
+        headings=tuple(float(h + d) for h, d in zip(start.headings, dpsi, strict=True)),
+        speeds=start.speeds)
+
+
+def make_case(scenario_name: str, scenario: Scenario, index: int,
+              master_seed: int = MASTER_SEED) -> Case:
+    """Case ``index`` of a scenario: its seed and, for a FixedStart, its jittered start."""
+    seed = case_seed(master_seed, scenario_name, index)
+    run = scenario
+    if isinstance(scenario.start, FixedStart) and index > 0:
+        run = dataclasses.replace(scenario, start=_jittered_start(scenario.start, seed))
+    return Case(scenario_name, index, seed, run)
+
+
+def build_suite(name: str = "full", master_seed: int = MASTER_SEED,
+                cases_per_scenario: int = CASES_PER_SCENARIO,
+                scenarios: tuple[str, ...] | None = None) -> Suite:
+    """The ``full`` or ``mini`` suite of version :data:`SUITE_VERSION`.
+
+    Args:
+        name: ``"full"`` (every scenario of :data:`SUITE_SCENARIOS`) or ``"mini"``
+            (the two cases of :data:`MINI_CASES`, a subset of the full suite).
+        master_seed: the seed every case seed derives from.
+        cases_per_scenario: cases per scenario of the full suite (fewer only for
+            quick looks; the published numbers use the default).
+        scenarios: restrict the full suite to these scenario names.
+    """
+    if name not in SUITES:
+        raise ValueError(f"suite must be one of {SUITES}, got {name!r}")
+    _check_int("master_seed", master_seed)
+    _check_int("cases_per_scenario", cases_per_scenario, 1)
+    if scenarios is not None:
+        unknown = sorted(set(scenarios) - set(SUITE_SCENARIOS))
+        if unknown:
+            raise ValueError(f"unknown suite scenario(s) {unknown}; allowed: "
+                             f"{sorted(SUITE_SCENARIOS)}")
+    if name == "mini":
+        picks = [(s, i) for s, i in MINI_CASES if scenarios is None or s in scenarios]
+    else:
+        names = [s for s in SUITE_SCENARIOS if scenarios is None or s in scenarios]
+        picks = [(s, i) for s in names for i in range(cases_per_scenario)]
+    cases = tuple(make_case(s, SUITE_SCENARIOS[s], i, master_seed) for s, i in picks)
+    used = {c.scenario_name: SUITE_SCENARIOS[c.scenario_name] for c in cases}
+    return Suite(name, SUITE_VERSION, master_seed, MappingProxyType(used), cases)
+
+
+def horizon_of(case: Case) -> float:
+    """The case's horizon [s] (the censoring value of an infinite convergence time)."""
+    return float(case.scenario.horizon)
+
+
+__all__ = [
+    "CASES_PER_SCENARIO", "Case", "EVAL_SEED_MIN", "FIXED_JITTER", "HARD_SCENARIOS",
+    "MASTER_SEED", "MINI_CASES", "SUITES", "SUITE_SCENARIOS", "SUITE_VERSION", "Suite",
+    "TRAINING_CONFIG", "TRAINING_CURRICULUM", "TRAINING_PRESETS", "build_suite", "case_seed",
+    "check_training_seed", "horizon_of", "make_case",
+]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.cases [--training-config FILE]``: list the suite, or write
+    :data:`TRAINING_CONFIG` as JSON for ``coordpf train ppo --config FILE``."""
+    import argparse
+    import json
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks.cases", description=main.__doc__)
+    p.add_argument("--training-config", default=None, metavar="FILE")
+    a = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if a.training_config:
+        with open(a.training_config, "w") as fh:
+            json.dump(TRAINING_CONFIG, fh, indent=1)
+        print(f"wrote {a.training_config}")
+        return 0
+    suite = build_suite()
+    for name, cases in suite.by_scenario().items():
+        sc = suite.scenarios[name]
+        print(f"{name:14s} N={sc.n_vehicles} cases={len(cases)} config={config_hash(sc)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
