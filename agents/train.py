@@ -384,7 +384,9 @@ def train_ppo(config: Mapping[str, Any], resume: bool = False,
         if not saved.is_file():
             raise ValueError(f"--resume needs an existing run directory with {CONFIG_FILE}, "
                              f"got {str(run)!r}")
-        cfg = json.loads(saved.read_text())["config"]
+        saved_cfg = json.loads(saved.read_text())["config"]
+        # keys added to the defaults since the run was saved take their default values
+        cfg = _merge(load_config(saved_cfg.get("scenario"), None, ()), saved_cfg)
         if timesteps is not None:
             cfg["timesteps"] = timesteps
         check_config(cfg)

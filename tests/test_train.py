@@ -173,6 +173,9 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path) -> None:
     train_ppo(cfg)
     steps = sorted(int(p.stem.split("_")[1]) for p in (out / "checkpoints").glob("ppo_*.zip"))
     assert steps and steps[-1] >= 6_000
+    record = json.loads((out / "config.json").read_text())
+    del record["config"]["termination_penalty"]  # a run saved before this key existed
+    (out / "config.json").write_text(json.dumps(record))
     assert cli.main(["train", "ppo", "--out", str(out), "--resume", "--timesteps", "20000"]) == 0
     from stable_baselines3 import PPO
 
@@ -180,6 +183,7 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path) -> None:
     assert model.num_timesteps >= 20_000
     saved = json.loads((out / "config.json").read_text())["config"]
     assert saved["timesteps"] == 20_000 and saved["scenario"] == "line"
+    assert saved["termination_penalty"] == 0  # the missing key took its default
 
 
 def test_termination_penalty() -> None:
