@@ -183,7 +183,8 @@ class FleetCore:
                   out=out[SIGMA])
         return out
 
-    def clip_command(self, accel: FloatArray, yaw_rate: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def clip_command(self, accel: FloatArray, yaw_rate: FloatArray
+                     ) -> tuple[FloatArray, FloatArray]:
         """S1 bounds |a| <= a_max, |r| <= r_max."""
         return (np.clip(accel, -self.a_max, self.a_max), np.clip(yaw_rate, -self.r_max, self.r_max))
 
@@ -264,7 +265,7 @@ class FleetCore:
         c = self.scenario.corridor
         out = (np.abs(frame.s_e) > c) | (np.abs(frame.y_e) > c)
         bad = ~np.isfinite(state.q).all(axis=(0, 2))
-        return out.any(axis=1) | bad
+        return np.asarray(out.any(axis=1) | bad)
 
     def truncated(self, state: FleetState) -> np.ndarray:
         """(W,) bool: the horizon is reached."""

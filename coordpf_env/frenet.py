@@ -31,7 +31,7 @@ __all__ = [
 
 def frenet_errors(qx: ArrayLike, qy: ArrayLike, cos_psi: ArrayLike, sin_psi: ArrayLike,
                   px: ArrayLike, py: ArrayLike, cos_theta: ArrayLike, sin_theta: ArrayLike,
-                  ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """S2: (s_e, y_e, cos psi_e, sin psi_e) of vehicle Q=(qx, qy) w.r.t. target P.
 
     Headings enter through their cosines and sines (already at hand in the core), so
@@ -52,7 +52,7 @@ def target_speed(s_e: ArrayLike, v: ArrayLike, cos_psi_e: ArrayLike, k1: ArrayLi
 
 
 def error_rates(s_e: ArrayLike, y_e: ArrayLike, psi_e: ArrayLike, v: ArrayLike, r: ArrayLike,
-                kappa: ArrayLike, s_dot: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+                kappa: ArrayLike, s_dot: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """S2 error kinematics (paper eq. 6): (d s_e/dt, d y_e/dt, d psi_e/dt)."""
     ks = np.multiply(kappa, s_dot)
     s_e_dot = -np.multiply(s_dot, 1.0 - np.multiply(kappa, y_e)) + np.multiply(v, np.cos(psi_e))

@@ -76,8 +76,9 @@ def rms(values: FloatArray, axis: int = 0) -> FloatArray:
 def convergence_time(t: FloatArray, y_e: FloatArray, psi_e: FloatArray,
                      delta_s: FloatArray) -> float:
     """S7: first t after which every vehicle stays within the thresholds (inf if never)."""
-    ok = ((np.abs(y_e) < CONVERGED_Y_E) & (np.abs(psi_e) < CONVERGED_PSI_E)
-          & (np.abs(delta_s) < CONVERGED_DELTA_S)).all(axis=1)
+    within = ((np.abs(y_e) < CONVERGED_Y_E) & (np.abs(psi_e) < CONVERGED_PSI_E)
+              & (np.abs(delta_s) < CONVERGED_DELTA_S))
+    ok = np.asarray(within.all(axis=1))
     if not ok[-1]:
         return math.inf
     bad = np.flatnonzero(~ok)

@@ -43,7 +43,8 @@ class OffsetSample(NamedTuple):
 def offset_point(x: FloatArray, y: FloatArray, cos_theta: FloatArray, sin_theta: FloatArray,
                  d: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """S3: p_i = p + d n with the left normal n = (-sin theta, cos theta)."""
-    return x - d * sin_theta, y + d * cos_theta
+    dd = np.asarray(d, dtype=np.float64)
+    return x - dd * sin_theta, y + dd * cos_theta
 
 
 def offset_sample(base: PathSample, sigma: FloatArray, d: ArrayLike, theta0: float) -> OffsetSample:

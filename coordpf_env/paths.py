@@ -377,10 +377,10 @@ class ParametricPath(Path):
         n = 1024
         while True:
             h = total / n
-            sig_nodes = np.arange(n + 1) * h
+            sig_nodes = np.arange(n + 1, dtype=np.float64) * h
             t_nodes = self._invert(sig_nodes, fine, sig_fine)
             self._set_nodes(total, h, t_nodes)
-            mids = (np.arange(n) + 0.5) * h
+            mids = (np.arange(n, dtype=np.float64) + 0.5) * h
             t_mid = self._t_of_sigma(mids)
             k = np.clip(np.searchsorted(fine, t_mid) - 1, 0, len(fine) - 2)
             err = np.abs(sig_fine[k] + self._arc(fine[k], t_mid) - mids)

@@ -135,7 +135,8 @@ class RewardWeights:
         for f in dataclasses.fields(self):
             _check_finite("RewardWeights", f.name, getattr(self, f.name))
             if getattr(self, f.name) < 0:
-                raise ValueError(f"RewardWeights.{f.name} must be >= 0, got {getattr(self, f.name)!r}")
+                raise ValueError(
+                    f"RewardWeights.{f.name} must be >= 0, got {getattr(self, f.name)!r}")
 
 
 @dataclass(frozen=True)
@@ -183,11 +184,13 @@ class Scenario:
         if not isinstance(self.offsets, tuple | list) or len(self.offsets) < 1:
             raise ValueError(
                 f"Scenario.offsets must hold one offset per vehicle (N >= 1), got {self.offsets!r}")
-        object.__setattr__(self, "offsets", tuple(float(d) for d in self.offsets)
-                           if all(isinstance(d, int | float) for d in self.offsets) else self.offsets)
+        numeric = all(isinstance(d, int | float) for d in self.offsets)
+        object.__setattr__(self, "offsets",
+                           tuple(float(d) for d in self.offsets) if numeric else self.offsets)
         _check_finite("Scenario", "offsets", self.offsets)
         if self.offsets[0] != 0.0:
-            raise ValueError(f"Scenario.offsets[0] is the leader's and must be 0, got {self.offsets[0]!r}")
+            raise ValueError(
+                f"Scenario.offsets[0] is the leader's and must be 0, got {self.offsets[0]!r}")
         b = self.along_offsets if self.along_offsets is not None else (0.0,) * self.n_vehicles
         _check_finite("Scenario", "along_offsets", b)
         if len(b) != self.n_vehicles or b[0] != 0.0:
@@ -200,7 +203,8 @@ class Scenario:
         _check_finite("Scenario", "k_v", self.k_v)
         if self.k_v <= 0:
             raise ValueError(f"Scenario.k_v must be > 0, got {self.k_v!r}")
-        if not isinstance(self.substeps, int) or isinstance(self.substeps, bool) or self.substeps < 1:
+        if (not isinstance(self.substeps, int) or isinstance(self.substeps, bool)
+                or self.substeps < 1):
             raise ValueError(f"Scenario.substeps must be an integer >= 1, got {self.substeps!r}")
         if self.horizon < self.dt:
             raise ValueError(f"Scenario.horizon must be >= dt = {self.dt}, got {self.horizon!r}")
@@ -237,7 +241,8 @@ class Scenario:
                 raise ValueError(f"RandomStart.cross must stay inside the corridor "
                                  f"(|cross| < {self.corridor}), got {self.start.cross!r}")
         else:
-            raise ValueError(f"Scenario.start must be FixedStart or RandomStart, got {self.start!r}")
+            raise ValueError(
+                f"Scenario.start must be FixedStart or RandomStart, got {self.start!r}")
 
     @property
     def n_vehicles(self) -> int:
