@@ -79,6 +79,9 @@ class Frame(NamedTuple):
         return Obs(*self[:10])
 
 
+assert Frame._fields[: len(Obs._fields)] == Obs._fields  # Frame starts with the observation
+
+
 class FleetCore:
     """Batched simulator of one :class:`Scenario` over ``num_worlds`` worlds.
 

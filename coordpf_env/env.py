@@ -73,7 +73,28 @@ def observation_table(scenario: str | Scenario = "paper", minimal_obs: bool = Fa
     return "\n".join(rows)
 
 
-class CoordPFParallelEnv(ParallelEnv):
+class WorldView:
+    """Read-only access to the one world's core state and frame of an env view."""
+
+    _state: FleetState | None
+    _frame: Frame | None
+
+    @property
+    def sim_state(self) -> FleetState:
+        """The core state of the one world (after ``reset``)."""
+        if self._state is None:
+            raise RuntimeError("the env has no state yet: call reset() first")
+        return self._state
+
+    @property
+    def frame(self) -> Frame:
+        """Derived quantities of the current state (targets, slots, errors)."""
+        if self._frame is None:
+            raise RuntimeError("the env has no state yet: call reset() first")
+        return self._frame
+
+
+class CoordPFParallelEnv(WorldView, ParallelEnv):
     __doc__ = ""  # assembled after the class, see _class_doc()
 
     metadata: dict[str, Any] = {"name": ENV_NAME, "render_modes": list(RENDER_MODES),
@@ -123,21 +144,6 @@ class CoordPFParallelEnv(ParallelEnv):
     def action_space(self, agent: str) -> spaces.Box:
         """The agent's action Box(-1, 1, (2,), float32) (the same object on every call)."""
         return self.action_spaces[self.possible_agents[self._agent_index(agent)]]
-
-    # ------------------------------------------------------------------ internals (read-only)
-    @property
-    def sim_state(self) -> FleetState:
-        """The core state of the one world (after :meth:`reset`)."""
-        if self._state is None:
-            raise RuntimeError("the env has no state yet: call reset() first")
-        return self._state
-
-    @property
-    def frame(self) -> Frame:
-        """Derived quantities of the current state (targets, slots, errors)."""
-        if self._frame is None:
-            raise RuntimeError("the env has no state yet: call reset() first")
-        return self._frame
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None

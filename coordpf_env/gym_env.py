@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from coordpf_env.core import FleetState, Frame
-from coordpf_env.env import agent_ids, check_flag, resolve_scenario
+from coordpf_env.env import WorldView, agent_ids, check_flag, resolve_scenario
 from coordpf_env.observation import MINIMAL_DIM
 from coordpf_env.policy import Policy
 from coordpf_env.render import RENDER_MODES, TaskRenderer
@@ -51,7 +51,7 @@ def learned_vehicle_and_others(scenario: Scenario, vehicle: Any,
     return int(vehicle), others
 
 
-class _TaskView(gym.Env[np.ndarray, np.ndarray]):
+class _TaskView(WorldView, gym.Env[np.ndarray, np.ndarray]):
     """Shared plumbing: task, state, rendering. Subclasses define spaces and step."""
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 20}
@@ -87,20 +87,6 @@ class _TaskView(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode == "human":
             self.render()
         return res
-
-    @property
-    def sim_state(self) -> FleetState:
-        """The core state of the one world (after reset)."""
-        if self._state is None:
-            raise RuntimeError("the env has no state yet: call reset() first")
-        return self._state
-
-    @property
-    def frame(self) -> Frame:
-        """Derived quantities of the current state."""
-        if self._frame is None:
-            raise RuntimeError("the env has no state yet: call reset() first")
-        return self._frame
 
     def render(self) -> np.ndarray | None:
         """An RGB frame for ``"rgb_array"``; shows the window for ``"human"``."""
