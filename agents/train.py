@@ -215,10 +215,10 @@ def make_vec_env(cfg: Mapping[str, Any]) -> Any:
 def termination_penalty(cfg: Mapping[str, Any]) -> float:
     """An optional training-side penalty for a termination (leaving the corridor).
 
-    The env's per-step reward lies in [0, sum(w)] (see :mod:`coordpf_env.reward`), so
-    a termination already forfeits the rest of the episode's reward and the default
-    is 0 (off). ``"auto"`` additionally charges the discounted best case of staying,
-    sum(w) / (1 - gamma); a number is used as is. Evaluation metrics are unaffected.
+    The env already charges a termination the worst case of staying, sum(w) per step
+    left (see :mod:`coordpf_env.reward`), so the default is 0 (off). ``"auto"``
+    additionally charges sum(w) / (1 - gamma); a number is used as is. Evaluation
+    metrics are unaffected.
     """
     value = cfg["termination_penalty"]
     if value == "auto":

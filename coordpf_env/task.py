@@ -16,7 +16,7 @@ import numpy as np
 from coordpf_env.core import FleetCore, FleetState, Frame
 from coordpf_env.observation import MINIMAL_DIM, OBS_DIM
 from coordpf_env.paths import FloatArray
-from coordpf_env.reward import reward_terms, total_reward
+from coordpf_env.reward import max_penalty, reward_terms, total_reward
 from coordpf_env.scenario import Scenario
 
 ACTION_DIM = 2  # (normalised acceleration, normalised yaw rate)
@@ -99,13 +99,15 @@ class FleetTask:
         accel, yaw_rate = self.core.scale_action(act)
         new = self.core.step(state, accel, yaw_rate)
         frame = self.core.frame(new)
-        terms = reward_terms(frame.obs, act, self.scenario.reward)
         terminated = self.core.terminated(new, frame)
         truncated = self.core.truncated(new) & ~terminated
+        steps_left = np.maximum(self.scenario.max_steps - new.steps, 0)
+        terms = reward_terms(frame.obs, act, self.scenario.reward, terminated, steps_left)
         obs = self.observe(frame)
         reward = total_reward(terms)
         if terminated.any():  # keep outputs finite even from a blown-up state
             np.nan_to_num(obs, copy=False, nan=0.0)
-            reward = np.where(np.isfinite(reward), reward, 0.0)  # the reward's minimum
+            worst = -max_penalty(self.scenario.reward) * (1.0 + steps_left[:, None])
+            reward = np.where(np.isfinite(reward), reward, worst)
         return StepResult(new, frame, obs, reward, terms, terminated, truncated, clipped, act,
                           accel, yaw_rate)

@@ -112,14 +112,20 @@ def test_vectorised_soak_100k_steps() -> None:
         rng = np.random.default_rng(1)
         state, _, obs = task.reset(rng)
         bias = rng.uniform(-1.0, 1.0, (16, sc.n_vehicles, 2))  # persistent, drifts far
-        best = sum(dataclasses.astuple(sc.reward))
+        worst = -sum(dataclasses.astuple(sc.reward))
         for _ in range(800):
             res = task.step(state, bias + rng.normal(0.0, 0.6, bias.shape))
             obs = res.obs
             assert obs.dtype == np.float32
             assert np.all(np.isfinite(obs))
             assert np.all(obs >= task.obs_low) and np.all(obs <= task.obs_high)
-            assert np.all(res.reward >= 0.0) and np.all(res.reward <= best + 1e-9)
+            ordinary = ~res.terminated  # a termination adds -sum(w) * steps left
+            assert np.all(res.reward[ordinary] <= 0.0)
+            assert np.all(res.reward[ordinary] >= worst - 1e-9)
+            left = (sc.max_steps - res.state.steps)[:, None]
+            expected = np.where(res.terminated[:, None], worst * left, 0.0)
+            np.testing.assert_allclose(res.terms["termination"], np.broadcast_to(
+                expected, res.reward.shape), rtol=1e-12)
             done = res.terminated | res.truncated
             state = res.state
             task.core.reset_worlds(state, done, rng)
@@ -172,11 +178,11 @@ def test_reward_terms_and_infos() -> None:
         _, rewards, _, _, infos = env.step(_random_actions(env, rng))
         for i, a in enumerate(env.possible_agents):
             terms = infos[a]["reward_terms"]
-            assert set(terms) == {"alive", "cross_track", "heading", "along_track",
-                                  "coordination", "speed", "effort"}
+            assert set(terms) == {"cross_track", "heading", "along_track",
+                                  "coordination", "speed", "effort", "termination"}
             assert sum(terms.values()) == pytest.approx(rewards[a], abs=1e-12)
-            assert 0.0 <= rewards[a] <= sum(weights)
-            assert terms["alive"] == sum(weights)
+            assert -sum(weights) <= rewards[a] <= 0.0
+            assert terms["termination"] == 0.0
             assert infos[a]["delta_s"] == env.frame.delta_s[0, i]
             err = env.task.core.formation_error(env.sim_state, env.frame)[0, i]
             assert infos[a]["formation_error"] == err

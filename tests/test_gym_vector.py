@@ -83,7 +83,7 @@ def test_next_step_autoreset() -> None:
     assert "reward_terms" not in info  # only reset infos this step
     assert np.all(vec.worlds.state.steps == 0)
     obs, rew, term, trunc, info = vec.step(np.zeros((2, 6), dtype=np.float32))
-    assert np.all(vec.worlds.state.steps == 1) and np.all(rew > 0) and info["_reward_terms"].all()
+    assert np.all(vec.worlds.state.steps == 1) and np.all(rew < 0) and info["_reward_terms"].all()
 
 
 def test_dtypes_and_spaces() -> None:
