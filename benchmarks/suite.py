@@ -222,7 +222,7 @@ def run_batch(scenario: Scenario, cases: Sequence[Case], policy: Policy,
     frame = task.core.frame(state)
     obs = task.observe(frame)
     rec = Recorder()
-    rec.sample(task.core, state, frame, world=slice(None))  # type: ignore[arg-type]
+    rec.sample(task.core, state, frame, world=slice(None))
     end = np.full(w, -1)  # control steps at each world's episode end
     terminated = np.zeros(w, dtype=bool)
     spare = np.random.default_rng(0)  # draws of the ignored re-started worlds
@@ -233,8 +233,8 @@ def run_batch(scenario: Scenario, cases: Sequence[Case], policy: Policy,
         res = task.step(state, np.asarray(action).reshape(w, n, 2))
         k += 1
         rec.command(res.action, res.accel, res.yaw_rate, res.reward,
-                    world=slice(None))  # type: ignore[arg-type]
-        rec.sample(task.core, res.state, res.frame, world=slice(None))  # type: ignore[arg-type]
+                    world=slice(None))
+        rec.sample(task.core, res.state, res.frame, world=slice(None))
         done = (res.terminated | res.truncated) & (end < 0)
         end[done] = k
         terminated[done] = res.terminated[done]

@@ -27,7 +27,8 @@ class Recorder:
             "formation_error", "target_x", "target_y", "accel", "yaw_rate", "saturated",
             "reward")}
 
-    def sample(self, core: FleetCore, state: FleetState, frame: Frame, world: int = 0) -> None:
+    def sample(self, core: FleetCore, state: FleetState, frame: Frame,
+               world: int | slice = 0) -> None:
         r = self.rows
         q = state.q[:, world]
         r["t"].append(state.t[world])
@@ -38,7 +39,7 @@ class Recorder:
         r["formation_error"].append(core.formation_error(state, frame)[world])
 
     def command(self, action: np.ndarray, accel: np.ndarray, yaw_rate: np.ndarray,
-                reward: np.ndarray, world: int = 0) -> None:
+                reward: np.ndarray, world: int | slice = 0) -> None:
         self.rows["accel"].append(accel[world].copy())
         self.rows["yaw_rate"].append(yaw_rate[world].copy())
         self.rows["saturated"].append((np.abs(action[world]) >= 1.0 - SATURATION_TOL).any(axis=-1))
