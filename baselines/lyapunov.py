@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from coordpf_env.frenet import approach_angle, approach_angle_rate, error_rates, sinc_diff
-from coordpf_env.observation import unpack
+from coordpf_env.observation import OBS_NAMES, observation_names, unpack
 from coordpf_env.scenario import Scenario, VehicleLimits, get_scenario
 from coordpf_env.validate import GAIN_MAX, Number, spec, validate_fields
 
@@ -54,16 +54,20 @@ class LyapunovController:
         gains: controller gains.
         limits: vehicle limits, used only to normalise commands into the env's
             [-1, 1] action box in :meth:`predict` (the env scales them back).
+        names: the observation layout (``observation_names(scenario)``; the base
+            layout by default); the law reads the base fields by name.
     """
 
     def __init__(self, gains: LyapunovGains | None = None,
-                 limits: VehicleLimits | None = None) -> None:
+                 limits: VehicleLimits | None = None,
+                 names: tuple[str, ...] = OBS_NAMES) -> None:
         self.gains = gains if gains is not None else LyapunovGains()
         self.limits = limits if limits is not None else VehicleLimits()
+        self.names = names
 
     def command(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Physical command (a [m/s^2], r [rad/s]) for observations (..., OBS_DIM)."""
-        o = unpack(observation)
+        """Physical command (a [m/s^2], r [rad/s]) for observations laid out as ``names``."""
+        o = unpack(observation, self.names)
         g = self.gains
         delta = approach_angle(o.y_e, o.v, g.theta_a, g.k_delta)
         _, y_e_dot, _ = error_rates(o.s_e, o.y_e, o.psi_e, o.v, 0.0, o.kappa, o.s_dot)
@@ -88,4 +92,5 @@ def lyapunov_policy(env_or_scenario: Any) -> LyapunovController:
     if not isinstance(sc, str | Scenario):
         raise ValueError(f"lyapunov_policy needs an env, a Scenario or a preset name, "
                          f"got {env_or_scenario!r}")
-    return LyapunovController(limits=get_scenario(sc).limits)
+    scenario = get_scenario(sc)
+    return LyapunovController(limits=scenario.limits, names=observation_names(scenario))

@@ -153,9 +153,7 @@ def _initial_state(task: FleetTask, cases: Sequence[Case]) -> FleetState:
                                  "its start; it cannot share a batch")
             core = FleetCore(c.scenario, 1)
         parts.append(core.initial_state(np.random.default_rng(c.seed), 1))
-    return FleetState(np.concatenate([p.q for p in parts], axis=1),
-                      np.concatenate([p.t for p in parts]),
-                      np.concatenate([p.steps for p in parts]))
+    return FleetState.concatenate(parts)
 
 
 def run_batch(scenario: Scenario, cases: Sequence[Case], policy: Policy,

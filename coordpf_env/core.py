@@ -20,16 +20,19 @@ PettingZoo env, the Gymnasium adapters and the SB3 vector env are views of this.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 
 from coordpf_env.coordination import coordination_error, desired_speed, desired_speed_rate
 from coordpf_env.frenet import frenet_errors, target_speed
-from coordpf_env.observation import MINIMAL_DIM, OBS_DIM, OBS_NAMES, Obs, pack
-from coordpf_env.offset import OffsetPath, min_stretch, offset_point, offset_sample
+from coordpf_env.observation import MINIMAL_NAMES, OBS_NAMES, Obs, observation_extras, pack
+from coordpf_env.offset import OffsetPath, OffsetSample, min_stretch, offset_point, offset_sample
 from coordpf_env.paths import FloatArray
+from coordpf_env.realised import Aux, Measurement, RealisedConditions
 from coordpf_env.scenario import FixedStart, RandomStart, Scenario
 from coordpf_env.validate import WORLDS_MAX, Integer, check
 
@@ -40,29 +43,57 @@ DELTA_S_BOUND_OPEN = 100.0
 
 @dataclass
 class FleetState:
-    """Simulator state. ``q`` has shape (5, W, N): rows x, y, psi, v, sigma."""
+    """Simulator state. ``q`` has shape (5, W, N): rows x, y, psi, v, sigma.
+
+    ``aux`` holds the state of the operating conditions (S8; empty without them):
+    arrays with the world axis first (see :mod:`coordpf_env.realised`). States are
+    values: a step returns a new state and never changes the arrays of an old one.
+    """
 
     q: FloatArray
     t: FloatArray  # (W,) time [s]
     steps: np.ndarray  # (W,) int64 control steps taken
+    aux: Aux = field(default_factory=dict)
 
     def copy(self) -> FleetState:
-        return FleetState(self.q.copy(), self.t.copy(), self.steps.copy())
+        return FleetState(self.q.copy(), self.t.copy(), self.steps.copy(),
+                          {k: v.copy() for k, v in self.aux.items()})
 
     @property
     def num_worlds(self) -> int:
         return int(self.q.shape[1])
 
+    def assign(self, worlds: np.ndarray | slice | int, fresh: FleetState) -> None:
+        """Overwrite ``worlds`` (a mask or index of W) with the worlds of ``fresh``, in
+        place (``aux`` arrays are replaced, not written, so other states sharing them
+        keep theirs)."""
+        self.q[:, worlds] = fresh.q
+        self.t[worlds] = fresh.t
+        self.steps[worlds] = fresh.steps
+        for k, v in fresh.aux.items():
+            arr = self.aux[k].copy()
+            arr[worlds] = v
+            self.aux[k] = arr
+
+    @staticmethod
+    def concatenate(parts: Sequence[FleetState]) -> FleetState:
+        """The worlds of ``parts``, in order, as one state."""
+        return FleetState(np.concatenate([p.q for p in parts], axis=1),
+                          np.concatenate([p.t for p in parts]),
+                          np.concatenate([p.steps for p in parts]),
+                          {k: np.concatenate([p.aux[k] for p in parts]) for k in parts[0].aux})
+
 
 class Frame(NamedTuple):
     """Everything derived from a state at one instant, computed once per step."""
 
-    obs: Obs  # the observation quantities (float64, unclipped)
+    obs: Obs  # the true quantities (float64, unclipped): reward, metrics, termination
     target_x: FloatArray
     target_y: FloatArray
     target_theta: FloatArray
     slot_x: FloatArray  # formation slot p(sigma_1 + b_i) + d_i n(sigma_1 + b_i)
     slot_y: FloatArray
+    measured: Obs  # what the agent observes (S8b/S8d); ``obs`` itself without conditions
 
 
 class FleetCore:
@@ -83,12 +114,24 @@ class FleetCore:
         self.b = np.asarray(scenario.along_offsets, dtype=np.float64)  # (N,)
         self.follower = np.arange(self.n) > 0
         self.leader_speed = scenario.leader_speed  # v_1^d(t), S4
+        cond = scenario.conditions
+        #: the operating conditions' stepping (S8), None in the ideal world
+        self.realised = (RealisedConditions(cond, self.n, scenario.dt, self.leader_speed)
+                         if cond is not None else None)
+        #: optional observation fields appended after the base layout (S8d: ``aoi``)
+        self.extras = observation_extras(scenario)
+        #: the full observation layout: base fields, then the extras
+        self.obs_names: tuple[str, ...] = (*OBS_NAMES, *self.extras)
+        #: the minimal layout (the paper's error space, then the extras)
+        self.minimal_names: tuple[str, ...] = (*MINIMAL_NAMES, *self.extras)
+        #: positions of the minimal layout's fields in the full one
+        self.minimal_index = np.array([self.obs_names.index(n) for n in self.minimal_names])
         self.offset_paths = [OffsetPath(self.path, d, i) for i, d in enumerate(scenario.offsets)]
         self.lap = (np.array([p.length for p in self.offset_paths]) if self.path.closed else None)
         lim = scenario.limits
         self.a_max, self.r_max, self.v_max = lim.a_max, lim.r_max, lim.v_max
         low, high = self._observation_bounds()
-        #: float32-exact observation bounds (OBS_DIM,)
+        #: float32-exact observation bounds of the full layout (len(obs_names),)
         self.obs_low: FloatArray = low.astype(np.float32).astype(np.float64)
         self.obs_high: FloatArray = high.astype(np.float32).astype(np.float64)
         self._fixed_sigma = (self._project_fixed_start(scenario.start)
@@ -124,17 +167,16 @@ class FleetCore:
             q[X] = tgt.x - cross * tgt.sin_theta
             q[Y] = tgt.y + cross * tgt.cos_theta
             q[PSI] = tgt.theta + heading
-        return FleetState(q, np.zeros(w), np.zeros(w, dtype=np.int64))
+        aux = (self.realised.initial(rng, w, q[SIGMA][:, 0]) if self.realised is not None
+               else {})
+        return FleetState(q, np.zeros(w), np.zeros(w, dtype=np.int64), aux)
 
     def reset_worlds(self, state: FleetState, mask: np.ndarray, rng: np.random.Generator) -> None:
         """Re-draw the worlds where ``mask`` (W,) is true, in place."""
         k = int(np.count_nonzero(mask))
         if k == 0:
             return
-        fresh = self.initial_state(rng, k)
-        state.q[:, mask] = fresh.q
-        state.t[mask] = 0.0
-        state.steps[mask] = 0
+        state.assign(mask, self.initial_state(rng, k))
 
     # ------------------------------------------------------------------ geometry
     def targets(self, sigma: FloatArray):  # -> OffsetSample
@@ -144,27 +186,44 @@ class FleetCore:
     # ------------------------------------------------------------------ dynamics
     def derivative(self, q: FloatArray, accel: FloatArray, yaw_rate: FloatArray,
                    out: FloatArray | None = None,
-                   heading_trig: tuple[FloatArray, FloatArray] | None = None) -> FloatArray:
+                   heading_trig: tuple[FloatArray, FloatArray] | None = None,
+                   sensed: Measurement | None = None,
+                   current: Callable[[FloatArray, FloatArray],
+                                     tuple[FloatArray, FloatArray]] | None = None) -> FloatArray:
         """The vector field dq/dt at state rows ``q`` (5, W, N) under a held command.
 
         ``heading_trig`` optionally supplies (cos psi, sin psi) of ``q`` when the caller
-        already has them (the RK4 step does).
+        already has them (the RK4 step does). ``sensed``: the measurement errors held
+        over the step (S8b: the on-board rabbit integrates the measured errors);
+        ``current``: the water velocity at positions (S8a), added to the ground velocity.
         """
         x, y, psi, v, sigma = q
         p = self.path.pose(sigma)
         px, py = offset_point(p.x, p.y, p.cos_theta, p.sin_theta, self.d)
         cpsi, spsi = heading_trig if heading_trig is not None else (np.cos(psi), np.sin(psi))
-        s_e, _, cos_pe, _ = frenet_errors(x, y, cpsi, spsi, px, py, p.cos_theta, p.sin_theta)
+        if sensed is None:
+            s_e, _, cos_pe, _ = frenet_errors(x, y, cpsi, spsi, px, py, p.cos_theta,
+                                              p.sin_theta)
+            v_meas = v
+        else:
+            s_e, _, cos_pe, _ = frenet_errors(x + sensed.x, y + sensed.y,
+                                              *sensed.heading(cpsi, spsi), px, py,
+                                              p.cos_theta, p.sin_theta)
+            v_meas = v + sensed.v
         if out is None:
             out = np.empty_like(q)
         np.multiply(v, cpsi, out=out[X])
         np.multiply(v, spsi, out=out[Y])
+        if current is not None:
+            wx, wy = current(x, y)
+            out[X] += wx
+            out[Y] += wy
         out[PSI] = yaw_rate
         blocked = ((v <= 0.0) & (accel < 0.0)) | ((v >= self.v_max) & (accel > 0.0))
         np.copyto(out[V], accel)
         out[V][blocked] = 0.0
         # S2 target law, mapped to the baseline parameter: sigma' = s_dot / (1 - d kappa)
-        np.divide(target_speed(s_e, v, cos_pe, self.scenario.k1), 1.0 - self.d * p.kappa,
+        np.divide(target_speed(s_e, v_meas, cos_pe, self.scenario.k1), 1.0 - self.d * p.kappa,
                   out=out[SIGMA])
         return out
 
@@ -174,10 +233,27 @@ class FleetCore:
         return (np.clip(accel, -self.a_max, self.a_max), np.clip(yaw_rate, -self.r_max, self.r_max))
 
     def step(self, state: FleetState, accel: FloatArray, yaw_rate: FloatArray) -> FleetState:
-        """Advance every world by one control period (RK4, command held). Returns a new state."""
+        """Advance every world by one control period (RK4, command held). Returns a new state.
+
+        With operating conditions (S8) the clipped command passes the actuator (S8c;
+        ``aux["applied"]`` then holds the applied normalised command), the integration
+        sees the current and the held measurement (S8a, S8b), and the conditions
+        advance to the new boundary (S8a, S8d).
+        """
         a, r = self.clip_command(accel, yaw_rate)
         a = np.broadcast_to(a, state.q.shape[1:])
         r = np.broadcast_to(r, state.q.shape[1:])
+        rc = self.realised
+        sensed = current = None
+        aux = state.aux
+        if rc is not None:
+            aux = dict(aux)
+            if rc.actuation is not None:
+                u = rc.actuate(aux, np.stack([a / self.a_max, r / self.r_max], axis=-1))
+                a, r = u[..., 0] * self.a_max, u[..., 1] * self.r_max
+            sensed = rc.measurement_noise(aux, state.steps)
+            if rc.current_field is not None:
+                current = partial(rc.current, aux)
         h = self.scenario.dt / self.scenario.substeps
         q = state.q.copy()
         k = np.empty((4, *q.shape))
@@ -190,11 +266,13 @@ class FleetCore:
             c0, s0 = np.cos(q[PSI]), np.sin(q[PSI])
             half = (c0 * ch - s0 * sh, s0 * ch + c0 * sh)
             trig = ((c0, s0), half, half, (c0 * cf - s0 * sf, s0 * cf + c0 * sf))
-            self.derivative(q, a, r, out=k[0], heading_trig=trig[0])
+            self.derivative(q, a, r, out=k[0], heading_trig=trig[0], sensed=sensed,
+                            current=current)
             for i, c in ((1, 0.5 * h), (2, 0.5 * h), (3, h)):
                 np.multiply(k[i - 1], c, out=tmp)
                 tmp += q
-                self.derivative(tmp, a, r, out=k[i], heading_trig=trig[i])
+                self.derivative(tmp, a, r, out=k[i], heading_trig=trig[i], sensed=sensed,
+                                current=current)
             k[1] += k[2]  # q += h/6 (k1 + 2 k2 + 2 k3 + k4)
             k[1] *= 2.0
             k[1] += k[0]
@@ -202,29 +280,66 @@ class FleetCore:
             k[1] *= h / 6.0
             q += k[1]
             np.clip(q[V], 0.0, self.v_max, out=q[V])
-        return FleetState(q, state.t + self.scenario.dt, state.steps + 1)
+        t, steps = state.t + self.scenario.dt, state.steps + 1
+        if rc is not None:
+            aux = rc.advance(aux, t, steps, q[SIGMA][:, 0])
+        return FleetState(q, t, steps, aux)
 
     # ------------------------------------------------------------------ observation
     def frame(self, state: FleetState) -> Frame:
-        """Errors (S2), coordination (S4) and reference speeds at the current state."""
+        """Errors (S2), coordination (S4) and reference speeds at the current state.
+
+        ``Frame.obs`` holds the true quantities; ``Frame.measured`` what the agents
+        observe: the same object in the ideal world, else computed from the measured
+        pose (S8b) and the followers' predicted sigma_1 (S8d, with the age of
+        information ``aoi``).
+        """
         x, y, psi, v, sigma = state.q
         tgt = self.targets(sigma)
-        s_e, y_e, cos_pe, sin_pe = frenet_errors(x, y, np.cos(psi), np.sin(psi), tgt.x, tgt.y,
+        t = state.t[:, None]  # (W, 1): the leader's desired speed v_1^d(t) and its rate (S4)
+        v1, v1_dot = self.leader_speed.value(t), self.leader_speed.rate(t)
+        obs, slot = self._quantities(x, y, np.cos(psi), np.sin(psi), v, tgt, sigma[:, :1],
+                                     v1, v1_dot)
+        measured = obs
+        rc = self.realised
+        if rc is not None and (rc.sensing is not None or rc.link is not None):
+            m = rc.measurement_noise(state.aux, state.steps)
+            cpsi, spsi = np.cos(psi), np.sin(psi)
+            if m is not None:
+                x, y, v = x + m.x, y + m.y, v + m.v
+                cpsi, spsi = m.heading(cpsi, spsi)
+            if rc.link is not None:
+                sigma1_hat, aoi = rc.received(state.aux, state.t)
+                sigma1_hat[:, 0] = sigma[:, 0]  # the leader has its own datum
+                aoi[:, 0] = 0.0
+            else:
+                sigma1_hat, aoi = sigma[:, :1], None
+            measured, _ = self._quantities(x, y, cpsi, spsi, v, tgt, sigma1_hat, v1, v1_dot)
+            if aoi is not None:
+                measured = measured._replace(aoi=aoi)
+        return Frame(obs, tgt.x, tgt.y, tgt.theta, slot.x, slot.y, measured)
+
+    def _quantities(self, x: FloatArray, y: FloatArray, cpsi: FloatArray, spsi: FloatArray,
+                    v: FloatArray, tgt: OffsetSample, sigma1: FloatArray,
+                    v1: FloatArray | float, v1_dot: FloatArray | float
+                    ) -> tuple[Obs, OffsetSample]:
+        """The observation quantities of a pose (x, y, heading (cos, sin), speed v) relative
+        to the targets ``tgt``, with the leader's datum ``sigma1`` ((W, 1) or (W, N));
+        and the formation slots at sigma1 + b_i."""
+        s_e, y_e, cos_pe, sin_pe = frenet_errors(x, y, cpsi, spsi, tgt.x, tgt.y,
                                                  tgt.cos_theta, tgt.sin_theta)
         psi_e = np.arctan2(sin_pe, cos_pe)
         s_dot = target_speed(s_e, v, cos_pe, self.scenario.k1)
-        slot_sigma = sigma[:, :1] + self.b  # leader's datum sigma_1 plus the slot offset
+        slot_sigma = sigma1 + self.b  # leader's datum sigma_1 plus the slot offset
         slot_base = self.path.evaluate(slot_sigma)
         slot = offset_sample(slot_base, slot_sigma, self.d, self.theta0)
         delta_s = coordination_error(slot.arc_length, tgt.arc_length, self.lap)
         sc = self.scenario
-        t = state.t[:, None]  # (W, 1): the leader's desired speed v_1^d(t) and its rate (S4)
-        v1, v1_dot = self.leader_speed.value(t), self.leader_speed.rate(t)
         v_d = desired_speed(slot.stretch, v1, sc.k_v, delta_s, self.follower)
         v_d_dot = desired_speed_rate(self.d, slot_base.dkappa, slot.stretch, v1, v1_dot,
                                      sc.k_v, delta_s, s_dot, self.follower)
         obs = Obs(s_e, y_e, psi_e, delta_s, v.copy(), tgt.kappa, tgt.dkappa, s_dot, v_d, v_d_dot)
-        return Frame(obs, tgt.x, tgt.y, tgt.theta, slot.x, slot.y)
+        return obs, slot
 
     def formation_error(self, state: FleetState, frame: Frame) -> FloatArray:
         """S7 geometric formation error (W, N) [m], independent of the targets.
@@ -260,7 +375,7 @@ class FleetCore:
 
     # ------------------------------------------------------------------ observation box
     def _observation_bounds(self) -> tuple[FloatArray, FloatArray]:
-        """Finite per-entry bounds (OBS_DIM,) of the full observation, from the scenario."""
+        """Finite per-entry bounds of the full observation layout, from the scenario."""
         sc = self.scenario
         sig = self.path.sample_period()
         base = self.path.evaluate(sig)
@@ -282,7 +397,14 @@ class FleetCore:
         low = -high
         low[OBS_NAMES.index("v")] = 0.0
         low[OBS_NAMES.index("v_d")] = 0.0
-        return low, high
+        extra_low, extra_high = [], []
+        for name in self.extras:
+            if name == "aoi":  # at most the episode (the first datum is known at t = 0)
+                link = sc.conditions.link if sc.conditions is not None else None
+                assert link is not None
+                extra_low.append(0.0)
+                extra_high.append(sc.horizon + link.latency + link.period + sc.dt)
+        return np.concatenate([low, extra_low]), np.concatenate([high, extra_high])
 
     def position_bounds(self) -> tuple[FloatArray, FloatArray]:
         """Float32-exact box ((x_lo, y_lo), (x_hi, y_hi)) [m] holding every vehicle's position.
@@ -351,13 +473,19 @@ class FleetCore:
         return lo, hi, spacing
 
     def observe(self, frame: Frame, minimal: bool = False) -> np.ndarray:
-        """The agents' observation (W, N, D) float32, clipped to :attr:`obs_low`/:attr:`obs_high`.
+        """The agents' observation (W, N, D) float32 of ``frame.measured``, clipped to
+        :attr:`obs_low`/:attr:`obs_high`.
 
-        ``minimal`` keeps only (s_e, y_e, psi_e, delta_s) (D = 4); default D = OBS_DIM.
+        Layout :attr:`obs_names` (D = OBS_DIM plus the extras); ``minimal`` keeps
+        :attr:`minimal_names` (s_e, y_e, psi_e, delta_s, then the extras).
         """
-        dim = MINIMAL_DIM if minimal else OBS_DIM
-        arr = pack(frame.obs, dim)
-        np.clip(arr, self.obs_low[:dim], self.obs_high[:dim], out=arr)
+        if minimal:
+            arr = pack(frame.measured, self.minimal_names)
+            np.clip(arr, self.obs_low[self.minimal_index], self.obs_high[self.minimal_index],
+                    out=arr)
+        else:
+            arr = pack(frame.measured, self.obs_names)
+            np.clip(arr, self.obs_low, self.obs_high, out=arr)
         return arr.astype(np.float32)
 
     # ------------------------------------------------------------------ actions

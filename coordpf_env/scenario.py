@@ -15,12 +15,20 @@ import dataclasses
 import hashlib
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
 from coordpf_env import validate as V
+from coordpf_env.conditions import (
+    Actuation,
+    Conditions,
+    ConstantCurrent,
+    GaussMarkovCurrent,
+    Link,
+    Sensing,
+)
 from coordpf_env.offset import check_offset, min_stretch
 from coordpf_env.paths import (
     Circle,
@@ -183,6 +191,9 @@ class Scenario:
         corridor: an episode terminates when any vehicle's |s_e| or |y_e| exceeds it
             [m], in (0, 1e4].
         reward: reward weights.
+        conditions: operating conditions (S8: current, sensing, actuation, the sigma_1
+            link), a :class:`~coordpf_env.conditions.Conditions`; None (the default) is
+            the paper's ideal world.
     """
 
     name: str = field(metadata=spec(Text()))
@@ -206,6 +217,8 @@ class Scenario:
         Number(0.0, V.CORRIDOR_MAX, lo_open=True, unit="m")))
     reward: RewardWeights = field(default_factory=RewardWeights,
                                   metadata=spec(Instance((RewardWeights,))))
+    conditions: Conditions | None = field(default=None, metadata=spec(Optional(
+        Instance((Conditions,)))))
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -280,10 +293,21 @@ class Scenario:
 
 
 def scenario_dict(scenario: Scenario) -> dict[str, Any]:
-    """A JSON-ready description of a scenario (path class name included)."""
+    """A JSON-ready description of a scenario (path class name included).
+
+    Fields at their "off" defaults that later versions added (``conditions`` None) are
+    left out, so that the description and :func:`config_hash` of every scenario that
+    existed before them are unchanged.
+    """
     out = dataclasses.asdict(scenario)
     out["path"] = {"type": type(scenario.path).__name__, **dataclasses.asdict(scenario.path)}  # type: ignore[call-overload]
     out["start"] = {"type": type(scenario.start).__name__, **out["start"]}
+    if scenario.conditions is None:
+        del out["conditions"]
+    else:
+        for name, part in vars(scenario.conditions).items():
+            if part is not None:
+                out["conditions"][name] = {"type": type(part).__name__, **out["conditions"][name]}
     return out
 
 
@@ -366,8 +390,39 @@ def _waypoints() -> Scenario:
                     horizon=100.0)
 
 
+# --------------------------------------------------------------------------- S8 presets
+#: S8a: a 0.2 m/s current flowing north (+y), across the vehicles' initial heading (east)
+PAPER_CURRENT = ConstantCurrent(speed=0.2, direction=math.pi / 2)
+#: S8b: navigation-grade errors of a small vehicle (position 0.3 m, heading 1.1 deg,
+#: speed 0.03 m/s, 1 sigma, per control step)
+PAPER_SENSING = Sensing(position_std=0.3, heading_std=0.02, speed_std=0.03)
+#: S8c: a 0.5 s actuator lag, full range in 0.5 s at most
+PAPER_ACTUATION = Actuation(time_constant=0.5, rate_max=2.0)
+#: S8d: sigma_1 every 0.5 s, 0.3 s latency, 30 % of packets lost in bursts of 3 on average
+PAPER_LINK = Link(period=0.5, latency=0.3, loss=0.3, burst=3.0)
+
+
+def _paper_with(name: str, conditions: Conditions) -> Callable[[], Scenario]:
+    def make() -> Scenario:
+        return dataclasses.replace(_paper(), name=name, conditions=conditions)
+    make.__doc__ = f"The paper's scenario (S6) under {conditions!r} (S8)."
+    return make
+
+
+_paper_current = _paper_with("paper_current", Conditions(current=PAPER_CURRENT))
+_paper_noisy = _paper_with("paper_noisy", Conditions(sensing=PAPER_SENSING))
+_paper_lag = _paper_with("paper_lag", Conditions(actuation=PAPER_ACTUATION))
+_paper_lossy = _paper_with("paper_lossy", Conditions(link=PAPER_LINK))
+#: everything at once, the current slowly varying (0.2 +- 0.05 m/s, direction +- 0.3 rad,
+#: correlation time 120 s)
+_paper_harsh = _paper_with("paper_harsh", Conditions(
+    current=GaussMarkovCurrent(speed=0.2, direction=math.pi / 2, speed_std=0.05,
+                               direction_std=0.3, time_constant=120.0),
+    sensing=PAPER_SENSING, actuation=PAPER_ACTUATION, link=PAPER_LINK))
+
 _PRESETS = {f().name: f() for f in (_paper, _line, _circle, _sine, _figure_eight, _racetrack,
-                                     _fleet5, _waypoints, _varying_speed)}
+                                     _fleet5, _waypoints, _varying_speed, _paper_current,
+                                     _paper_noisy, _paper_lag, _paper_lossy, _paper_harsh)}
 #: Named scenario presets (read-only mapping name -> Scenario).
 SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_PRESETS)
 

@@ -1,0 +1,326 @@
+"""Operating conditions beyond the paper (SPEC S8), each off by default.
+
+``Scenario.conditions`` is a :class:`Conditions` (or None: the paper's ideal world):
+
+- S8a :attr:`Conditions.current`: a water velocity w(x, y, t) in {I} added to each
+  vehicle's ground velocity (x' = v cos psi + w_x, y' = v sin psi + w_y):
+  :class:`ConstantCurrent`, :class:`GaussMarkovCurrent` (first-order Gauss-Markov
+  speed and direction, as marine-craft models do), :class:`ShearCurrent` and
+  :class:`VortexCurrent` (spatial fields).
+- S8b :attr:`Conditions.sensing`: Gaussian noise and constant bias on the measured
+  position, heading and speed (:class:`Sensing`). The observation and the on-board
+  rabbit (S2) use the measurements; metrics and reward use the truth.
+- S8c :attr:`Conditions.actuation`: first-order lag and a rate limit on the
+  normalised commands (:class:`Actuation`), besides the bounds of S1.
+- S8d :attr:`Conditions.link`: the leader broadcasts sigma_1 every ``period``; each
+  follower's link delays packets by ``latency`` and drops them (Bernoulli or bursty
+  Gilbert-Elliott, :class:`Link`). A follower holds the last packet (sigma_1, t_sent)
+  and predicts sigma_1 + integral of v_1^d from t_sent to t; its observation adds the
+  age of information t - t_sent (field ``aoi``).
+
+Time discretisation (documented in docs/maths.md, "Operating conditions"): the
+measurement noise of step k is drawn at the step's start and held over the control
+period (the rabbit integrates the held measurement), the Gauss-Markov current is held
+over a period and advanced exactly (its discrete-time transition) between periods, the
+actuator's lag and rate limit act once per period (a zero-order-hold actuator), and
+packets are sent and delivered at control-step boundaries (a packet sent at t_k is
+delivered at the first boundary t >= t_k + latency).
+
+Randomness: every random quantity is a counter-based function of a 64-bit key that
+each world draws from its env's generator at reset (:func:`normals`, :func:`uniforms`),
+so a world's realisation depends only on its own seed, never on how many worlds are
+stepped beside it or in which order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coordpf_env import validate as V
+from coordpf_env.paths import FloatArray
+from coordpf_env.validate import Instance, Number, Optional, Vector, spec, validate_fields
+
+_NONNEG_SPEED = Number(0.0, V.SPEED_MAX, unit="m/s")
+_ANGLE = Number(-V.ANGLE_MAX, V.ANGLE_MAX, unit="rad")
+_TIME = Number(0.0, V.HORIZON_MAX, unit="s")
+_POSITIVE_TIME = Number(0.0, V.HORIZON_MAX, lo_open=True, unit="s")
+_POINT = Vector(Number(-V.COORD_MAX, V.COORD_MAX, unit="m"), 2, 2)
+
+
+# --------------------------------------------------------------------------- random streams
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_STEP = np.uint64(0xD1B54A32D192ED03)
+_INDEX = np.uint64(0x8CB92BA72F3D8DD7)
+
+
+def _mix(z: np.ndarray) -> np.ndarray:
+    """SplitMix64's finaliser (Steele, Lea & Flood 2014): a bijective 64-bit hash."""
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+def _bits(key: np.ndarray, stream: int, counter: np.ndarray, size: int) -> np.ndarray:
+    """(W, size) independent 64-bit words for worlds with ``key`` (W,) at ``counter`` (W,)."""
+    base = key.astype(np.uint64) ^ _mix(np.full(1, stream, dtype=np.uint64) * _GOLDEN)
+    z = (base[:, None] + counter.astype(np.uint64)[:, None] * _STEP
+         + np.arange(1, size + 1, dtype=np.uint64)[None, :] * _INDEX)
+    return _mix(_mix(z))
+
+
+def uniforms(key: np.ndarray, stream: int, counter: np.ndarray, size: int) -> FloatArray:
+    """(W, size) uniform draws in (0, 1): the top 53 bits of the counter hash."""
+    b = _bits(key, stream, counter, size)
+    return ((b >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+
+
+def normals(key: np.ndarray, stream: int, counter: np.ndarray, size: int) -> FloatArray:
+    """(W, size) standard normal draws (Box-Muller on two counter-hash uniforms)."""
+    u = uniforms(key, stream, counter, 2 * size)
+    return np.sqrt(-2.0 * np.log(u[:, :size])) * np.cos(2.0 * math.pi * u[:, size:])
+
+
+# stream ids: one per use, so that no two uses share draws
+_S_SENSE, _S_CURRENT, _S_CURRENT0, _S_LINK = 1, 2, 3, 4
+
+
+# --------------------------------------------------------------------------- S8a currents
+class Current:
+    """A water velocity field w(x, y, t) in {I} [m/s] (S8a)."""
+
+    def max_speed(self) -> float:
+        """An upper bound of |w| [m/s] (for the observation and position bounds)."""
+        raise NotImplementedError  # pragma: no cover - abstract
+
+    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
+                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """w at positions (W, N) given this world's (W, 1) drift ``speed``/``direction``."""
+        raise NotImplementedError  # pragma: no cover - abstract
+
+
+@dataclass(frozen=True)
+class ConstantCurrent(Current):
+    """A uniform, steady current: ``speed`` [m/s] flowing towards ``direction`` [rad] in {I}."""
+
+    speed: float = field(default=0.0, metadata=spec(_NONNEG_SPEED))
+    direction: float = field(default=0.0, metadata=spec(_ANGLE))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    def max_speed(self) -> float:
+        return self.speed
+
+    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
+                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return speed * np.cos(direction), speed * np.sin(direction)
+
+
+@dataclass(frozen=True)
+class GaussMarkovCurrent(Current):
+    """A uniform current whose speed and direction are first-order Gauss-Markov processes.
+
+    Each of c = speed, direction obeys dc = -(c - mean) / T dt + sqrt(2 / T) std dW
+    (stationary standard deviation ``std``, correlation time ``time_constant`` T),
+    sampled exactly at the control period and held over it; the first value is drawn
+    from the stationary law. The speed is used as |c| (a negative draw flows the other
+    way), so it stays physical. Cf. Fossen (2021), Handbook of Marine Craft
+    Hydrodynamics and Motion Control, 2nd ed., section 10.3 (slowly varying currents).
+    """
+
+    speed: float = field(default=0.0, metadata=spec(_NONNEG_SPEED))
+    direction: float = field(default=0.0, metadata=spec(_ANGLE))
+    speed_std: float = field(default=0.0, metadata=spec(_NONNEG_SPEED))
+    direction_std: float = field(default=0.0, metadata=spec(Number(0.0, math.pi, unit="rad")))
+    time_constant: float = field(default=60.0, metadata=spec(_POSITIVE_TIME))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    def max_speed(self) -> float:
+        return self.speed + 5.0 * self.speed_std  # 5 sigma: exceeded with probability < 1e-6
+
+    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
+                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return speed * np.cos(direction), speed * np.sin(direction)
+
+
+@dataclass(frozen=True)
+class ShearCurrent(Current):
+    """A steady shear flow: speed + gradient * n towards ``direction``, n the signed
+    distance [m] from the line through ``origin`` along the flow (left of it positive),
+    the speed limited to [-cap, cap] with cap = ``max_flow`` [m/s]."""
+
+    speed: float = field(default=0.0, metadata=spec(_NONNEG_SPEED))
+    direction: float = field(default=0.0, metadata=spec(_ANGLE))
+    gradient: float = field(default=0.0, metadata=spec(Number(-V.GAIN_MAX, V.GAIN_MAX,
+                                                               unit="1/s")))
+    origin: tuple[float, float] = field(default=(0.0, 0.0), metadata=spec(_POINT))
+    max_flow: float = field(default=1.0, metadata=spec(_NONNEG_SPEED))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+        if self.speed > self.max_flow:
+            raise V.fail("ShearCurrent.speed", self.speed,
+                         f"must be <= max_flow = {self.max_flow} m/s")
+
+    def max_speed(self) -> float:
+        return self.max_flow
+
+    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
+                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
+        c, s = math.cos(self.direction), math.sin(self.direction)
+        n = -(x - self.origin[0]) * s + (y - self.origin[1]) * c
+        u = np.clip(self.speed + self.gradient * n, -self.max_flow, self.max_flow)
+        return u * c, u * s
+
+
+@dataclass(frozen=True)
+class VortexCurrent(Current):
+    """A steady Lamb-Oseen vortex about ``center``: tangential speed
+    u(r) = peak * (1 + 1/(2a)) (rc / r) (1 - exp(-a r^2 / rc^2)), a = 1.25643, which
+    peaks at ``peak_speed`` [m/s] at r = ``core_radius`` rc [m]; counter-clockwise
+    unless ``clockwise``."""
+
+    peak_speed: float = field(default=0.0, metadata=spec(_NONNEG_SPEED))
+    center: tuple[float, float] = field(default=(0.0, 0.0), metadata=spec(_POINT))
+    core_radius: float = field(default=10.0, metadata=spec(
+        Number(0.0, V.OFFSET_MAX, lo_open=True, unit="m")))
+    clockwise: bool = field(default=False, metadata=spec(V.Flag()))
+
+    #: alpha of the Lamb-Oseen profile: r = rc maximises (1 - exp(-alpha r^2/rc^2)) / r
+    ALPHA = 1.25643
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    def max_speed(self) -> float:
+        return self.peak_speed
+
+    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
+                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
+        a, rc = self.ALPHA, self.core_radius
+        dx, dy = x - self.center[0], y - self.center[1]
+        r2 = dx * dx + dy * dy
+        scale = self.peak_speed * (1.0 + 1.0 / (2.0 * a)) * rc
+        # u(r) / r, finite at r = 0 (the limit is scale * a / rc^2)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            per_r = np.where(r2 > 1e-12 * rc * rc, scale * -np.expm1(-a * r2 / (rc * rc)) / r2,
+                             scale * a / (rc * rc))
+        sign = -1.0 if self.clockwise else 1.0
+        return -sign * per_r * dy, sign * per_r * dx
+
+
+# --------------------------------------------------------------------------- S8b, S8c, S8d
+@dataclass(frozen=True)
+class Sensing:
+    """S8b: measured = true + bias + N(0, std^2), drawn per vehicle and control step.
+
+    Position noise is isotropic (each of x, y has ``position_std``).
+    """
+
+    position_std: float = field(default=0.0, metadata=spec(Number(0.0, V.OFFSET_MAX, unit="m")))
+    heading_std: float = field(default=0.0, metadata=spec(Number(0.0, math.pi, unit="rad")))
+    speed_std: float = field(default=0.0, metadata=spec(_NONNEG_SPEED))
+    position_bias: tuple[float, float] = field(default=(0.0, 0.0), metadata=spec(
+        Vector(Number(-V.OFFSET_MAX, V.OFFSET_MAX, unit="m"), 2, 2)))
+    heading_bias: float = field(default=0.0, metadata=spec(
+        Number(-math.pi, math.pi, unit="rad")))
+    speed_bias: float = field(default=0.0, metadata=spec(
+        Number(-V.SPEED_MAX, V.SPEED_MAX, unit="m/s")))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    @property
+    def active(self) -> bool:
+        return any(v != 0.0 for v in (self.position_std, self.heading_std, self.speed_std,
+                                      *self.position_bias, self.heading_bias, self.speed_bias))
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """S8c: the applied normalised command u follows the commanded one c through a
+    first-order lag of time constant ``time_constant`` [s] (0: none), discretised at
+    the control period, u_k = u_{k-1} + (1 - exp(-dt/tau)) (c_k - u_{k-1}), then its
+    change per period is limited to ``rate_max`` * dt (``rate_max`` [1/s] in units of
+    the normalised range per second, None: no limit)."""
+
+    time_constant: float = field(default=0.0, metadata=spec(_TIME))
+    rate_max: float | None = field(default=None, metadata=spec(Optional(
+        Number(0.0, 1e6, lo_open=True, unit="1/s"))))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    @property
+    def active(self) -> bool:
+        return self.time_constant > 0.0 or self.rate_max is not None
+
+
+@dataclass(frozen=True)
+class Link:
+    """S8d: the channel that carries the leader's sigma_1 to each follower.
+
+    Args:
+        period: broadcast period T_c [s] (0: every control step); packets are sent at
+            the control-step boundaries at or after k T_c.
+        latency: per-link delay tau_c [s]: a packet sent at t is delivered at the first
+            control-step boundary >= t + tau_c.
+        loss: long-run packet loss rate p in [0, 1).
+        burst: mean number of consecutive losses in a burst (Gilbert-Elliott: a bad
+            state that loses every packet, left with probability 1/burst per packet,
+            entered with probability p / (burst (1 - p)) so the long-run loss is p).
+            None: independent (Bernoulli) losses.
+    """
+
+    period: float = field(default=0.0, metadata=spec(_TIME))
+    latency: float = field(default=0.0, metadata=spec(_TIME))
+    loss: float = field(default=0.0, metadata=spec(Number(0.0, 1.0, hi_open=True)))
+    burst: float | None = field(default=None, metadata=spec(Optional(Number(1.0, 1e6))))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+        if self.burst is not None and self.loss > 0.0:
+            enter = self.loss / (self.burst * (1.0 - self.loss))
+            if enter > 1.0:
+                raise V.fail("Link.burst", self.burst,
+                             f"must be >= loss / (1 - loss) = {self.loss / (1 - self.loss):.4g} "
+                             f"packets for loss = {self.loss} (the bad state cannot be entered "
+                             "more often than every packet)")
+
+    @property
+    def transitions(self) -> tuple[float, float]:
+        """Gilbert-Elliott (P(good -> bad), P(bad -> good)) per packet."""
+        assert self.burst is not None
+        return self.loss / (self.burst * (1.0 - self.loss)), 1.0 / self.burst
+
+
+_CURRENTS = (ConstantCurrent, GaussMarkovCurrent, ShearCurrent, VortexCurrent)
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """The operating conditions of a scenario (S8); each None is the ideal case."""
+
+    current: Current | None = field(default=None, metadata=spec(Optional(Instance(_CURRENTS))))
+    sensing: Sensing | None = field(default=None, metadata=spec(Optional(Instance((Sensing,)))))
+    actuation: Actuation | None = field(default=None, metadata=spec(Optional(
+        Instance((Actuation,)))))
+    link: Link | None = field(default=None, metadata=spec(Optional(Instance((Link,)))))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    @property
+    def random(self) -> bool:
+        """Whether any condition draws random numbers (the worlds then need a key)."""
+        return ((isinstance(self.current, GaussMarkovCurrent)
+                 and (self.current.speed_std > 0 or self.current.direction_std > 0))
+                or (self.sensing is not None and self.sensing.active)
+                or (self.link is not None and self.link.loss > 0.0))
