@@ -132,8 +132,12 @@ def _hard() -> dict[str, Scenario]:
 
 #: Harder scenarios of the suite (name -> Scenario); each uses its own limits.
 HARD_SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_hard())
+#: The presets of suite v1 (coordpf 0.2's presets; later presets are not in v1).
+V1_PRESETS: tuple[str, ...] = ("paper", "line", "circle", "sine", "figure_eight", "racetrack",
+                               "fleet5", "waypoints", "varying_speed")
 #: Every scenario of the full suite, presets first.
-SUITE_SCENARIOS: Mapping[str, Scenario] = MappingProxyType({**SCENARIOS, **HARD_SCENARIOS})
+SUITE_SCENARIOS: Mapping[str, Scenario] = MappingProxyType(
+    {**{k: SCENARIOS[k] for k in V1_PRESETS}, **HARD_SCENARIOS})
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,8 @@ def full() -> bc.Suite:
 
 def test_full_suite_covers_the_required_scenarios(full: bc.Suite) -> None:
     by = full.by_scenario()
-    assert set(SCENARIOS) <= set(by)
+    assert set(bc.V1_PRESETS) <= set(by)
+    assert set(bc.V1_PRESETS) == {k for k, v in SCENARIOS.items() if v.conditions is None}
     assert all(len(v) >= 20 for v in by.values())
     assert {2, 3, 5, 8} <= {s.n_vehicles for s in full.scenarios.values()}
     tight = full.scenarios["tight_circle"]

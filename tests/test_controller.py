@@ -41,6 +41,10 @@ def run(name: str, saturate: bool, gamma: float = 1.0) -> Trajectory:
     return _RUNS[key]
 
 
+#: presets of the ideal world (S8 presets test their conditions in test_conditions.py)
+IDEAL = sorted(k for k, v in SCENARIOS.items() if v.conditions is None)
+
+
 def assert_converged(traj: Trajectory, label: str) -> None:
     assert not traj.terminated, label
     assert traj.truncated, label
@@ -55,21 +59,21 @@ def assert_converged(traj: Trajectory, label: str) -> None:
     assert episode_metrics(traj)["success"] == 1.0, label
 
 
-@pytest.mark.parametrize("name", sorted(SCENARIOS))
+@pytest.mark.parametrize("name", IDEAL)
 def test_converges_without_saturation(name: str) -> None:
     traj = run(name, saturate=False)
     assert_converged(traj, f"{name} (unsaturated)")
     assert not np.any(traj.saturated), "limits of 1e3 must never bind"
 
 
-@pytest.mark.parametrize("name", sorted(SCENARIOS))
+@pytest.mark.parametrize("name", IDEAL)
 def test_converges_with_default_limits(name: str) -> None:
     assert_converged(run(name, saturate=True), f"{name} (default limits)")
 
 
 def test_runs_start_away_from_the_formation() -> None:
     """Guard against vacuous convergence tests: every preset starts with real errors."""
-    for name in SCENARIOS:
+    for name in IDEAL:
         traj = run(name, saturate=True)
         start = max(np.max(np.abs(traj.y_e[0])), np.max(traj.formation_error[0]))
         assert start > 0.5, name

@@ -70,9 +70,12 @@ def test_reset_without_seed_keeps_the_generator() -> None:
 
 
 # --------------------------------------------------------------------------- reference controller
-@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("name", [p for p in PRESETS if SCENARIOS[p].conditions is None
+                                  or SCENARIOS[p].conditions.current is None])
 def test_reference_controller_through_env(name: str) -> None:
-    """Converges on every preset (S7 thresholds), through the env's own rollout."""
+    """Converges on every preset without a current (S7 thresholds; sensing noise, lag and
+    the lossy link included), through the env's own rollout. (A current leaves the law
+    with a steady offset, S8a: tests/test_conditions.py.)"""
     env = parallel_env(name)
     result = rollout(env, lyapunov_policy(env), seed=0)
     m, traj = result.metrics, result.trajectory
