@@ -19,7 +19,7 @@ from pettingzoo import AECEnv, ParallelEnv
 
 from coordpf_env import reward as _reward_module
 from coordpf_env.core import PSI, FleetState, Frame, V, X, Y
-from coordpf_env.infos import add_detail, info_table, reward_infos
+from coordpf_env.infos import add_detail, condition_infos, info_table, reward_infos
 from coordpf_env.observation import MINIMAL_DIM, OBS_FIELDS
 from coordpf_env.paths import wrap_to_pi
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
@@ -234,11 +234,13 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
         n = len(self.possible_agents)
         rewards = reward_infos(None if terms is None else {k: v[0] for k, v in terms.items()},
                                (n,))
+        cond = condition_infos(self.task.core, state)  # S8: realised conditions
         return {a: add_detail({"delta_s": float(frame.obs.delta_s[0, i]),
                                "formation_error": float(err[i]),
                                "clipped_actions": int(clipped[i]),
                                "clipped_actions_total": int(self._clipped_total[i]),
-                               **{k: float(v[i]) for k, v in rewards.items()}},
+                               **{k: float(v[i]) for k, v in rewards.items()},
+                               **{k: v[0, i].item() for k, v in cond.items()}},
                               self.info_detail)
                 for i, a in enumerate(self.possible_agents)}
 

@@ -17,6 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from coordpf_env.core import PSI, FleetCore, FleetState, Frame, V, X, Y
+from coordpf_env.infos import condition_infos
 from coordpf_env.metrics import Trajectory
 from coordpf_env.policy import Policy
 from coordpf_env.task import FleetTask, StepResult, check_action
@@ -34,6 +35,7 @@ class Recorder:
 
     def __init__(self) -> None:
         self.rows: dict[str, list[np.ndarray]] = {k: [] for k in (*self.SAMPLES, *self.COMMANDS)}
+        self.conditions: dict[str, list[np.ndarray]] = {}
 
     def sample(self, core: FleetCore, state: FleetState, frame: Frame,
                world: int | slice = 0) -> None:
@@ -48,6 +50,8 @@ class Recorder:
         r["target_x"].append(frame.target_x[world].copy())
         r["target_y"].append(frame.target_y[world].copy())
         r["formation_error"].append(core.formation_error(state, frame)[world])
+        for key, value in condition_infos(core, state).items():  # S8: realised conditions
+            self.conditions.setdefault(key, []).append(value[world].copy())
 
     def command(self, res: StepResult, world: int | slice = 0) -> None:
         """Record the commands applied over a step and the rewards they earned."""
@@ -60,6 +64,7 @@ class Recorder:
     def trajectories(self, end: np.ndarray, terminated: np.ndarray) -> list[Trajectory]:
         """One Trajectory per world, cut at its episode's end (``end[w]`` control steps)."""
         rows = {k: np.asarray(v) for k, v in self.rows.items()}
+        cond = {k: np.asarray(v) for k, v in self.conditions.items()}
         steps = rows["x"].shape[0] - 1
         n = rows["x"].shape[-1]
         out = []
@@ -73,7 +78,8 @@ class Recorder:
                 else:
                     arrays[key] = a[:kw, w]
             out.append(Trajectory(**arrays, terminated=bool(terminated[w]),
-                                  truncated=not bool(terminated[w])))
+                                  truncated=not bool(terminated[w]),
+                                  conditions={k: a[: kw + 1, w] for k, a in cond.items()}))
         return out
 
 

@@ -31,7 +31,7 @@ from gymnasium import spaces
 
 from coordpf_env.core import FleetState, Frame
 from coordpf_env.env import WorldView, agent_ids, check_flag, resolve_scenario
-from coordpf_env.infos import add_detail, reward_infos
+from coordpf_env.infos import add_detail, condition_infos, reward_infos
 from coordpf_env.policy import Policy
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
 from coordpf_env.scenario import Scenario
@@ -161,7 +161,8 @@ class FleetEnv(_TaskView):
                 "formation_error": self.task.core.formation_error(state, frame)[0],
                 "agent_rewards": np.zeros(n) if res is None else res.reward[0].copy(),
                 "clipped_actions": 0 if res is None else int(np.sum(res.clipped[0])),
-                **{k: float(v) for k, v in reward_infos(terms, ()).items()}}
+                **{k: float(v) for k, v in reward_infos(terms, ()).items()},
+                **{k: v[0] for k, v in condition_infos(self.task.core, state).items()}}
         return add_detail(info, self.info_detail)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -229,7 +230,8 @@ class SingleVehicleEnv(_TaskView):
         info = {"delta_s": float(frame.obs.delta_s[0, i]),
                 "formation_error": float(self.task.core.formation_error(state, frame)[0, i]),
                 "clipped_actions": 0 if res is None else int(res.clipped[0, i]),
-                **{k: float(v) for k, v in reward_infos(terms, ()).items()}}
+                **{k: float(v) for k, v in reward_infos(terms, ()).items()},
+                **{k: v[0, i].item() for k, v in condition_infos(self.task.core, state).items()}}
         return add_detail(info, self.info_detail)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

@@ -11,6 +11,11 @@ Python float/int (per-agent views) or a fixed-shape numpy array (fleet views):
 - ``reward_<term>`` for every term of :data:`coordpf_env.reward.TERMS` (the weighted
   terms; they sum to the reward; 0.0 at reset).
 
+With operating conditions (S8) the realised disturbances and link events are added,
+per vehicle (:func:`condition_infos`, :data:`CONDITION_INFO_ROWS`): the water velocity
+at the vehicle, the errors of its current measurement, the applied (lagged) command,
+and the sigma_1 link's age of information, packet arrivals and losses.
+
 ``info_detail=True`` (a constructor flag of every view) adds the nested
 ``reward_terms`` dict (term name -> the same values), at reset too; it is off by
 default because a nested dict is what those libraries cannot tensorise.
@@ -23,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from coordpf_env.core import FleetCore, FleetState, X, Y
 from coordpf_env.paths import FloatArray
 from coordpf_env.reward import TERMS
 
@@ -56,6 +62,61 @@ def add_detail(info: dict[str, Any], detail: bool) -> dict[str, Any]:
     return info
 
 
+#: (key, type per agent, unit, meaning, the condition that adds it) of the S8 infos
+CONDITION_INFO_ROWS: tuple[tuple[str, str, str, str, str], ...] = (
+    ("current_x", "float", "m/s", "water velocity at the vehicle, x (S8a)", "current"),
+    ("current_y", "float", "m/s", "water velocity at the vehicle, y (S8a)", "current"),
+    ("sensing_error_x", "float", "m", "error of the measured x (S8b)", "sensing"),
+    ("sensing_error_y", "float", "m", "error of the measured y (S8b)", "sensing"),
+    ("sensing_error_psi", "float", "rad", "error of the measured heading (S8b)", "sensing"),
+    ("sensing_error_v", "float", "m/s", "error of the measured speed (S8b)", "sensing"),
+    ("applied_accel", "float", "-", "applied normalised acceleration after lag/rate limit "
+     "(S8c)", "actuation"),
+    ("applied_yaw_rate", "float", "-", "applied normalised yaw rate (S8c)", "actuation"),
+    ("aoi", "float", "s", "age of the held sigma_1 packet (S8d; 0 for the leader)", "link"),
+    ("packet_received", "int", "-", "1 if a sigma_1 packet arrived at this step (S8d)", "link"),
+    ("packets_lost", "int", "-", "sigma_1 packets lost on this link so far (S8d)", "link"),
+)
+
+
+def condition_keys(core: FleetCore) -> tuple[str, ...]:
+    """The S8 info keys of a core's scenario (none in the ideal world)."""
+    rc = core.realised
+    if rc is None:
+        return ()
+    on = {"current": rc.current_field is not None, "sensing": rc.sensing is not None,
+          "actuation": rc.actuation is not None, "link": rc.link is not None}
+    return tuple(row[0] for row in CONDITION_INFO_ROWS if on[row[4]])
+
+
+def condition_infos(core: FleetCore, state: FleetState) -> dict[str, np.ndarray]:
+    """The realised conditions at ``state``, per world and vehicle: key -> (W, N) array
+    (float64; int64 for the counts). Empty in the ideal world."""
+    rc = core.realised
+    if rc is None:
+        return {}
+    aux, out = state.aux, {}
+    shape = state.q.shape[1:]
+    if rc.current_field is not None:
+        wx, wy = rc.current(aux, state.q[X], state.q[Y])
+        out["current_x"] = np.broadcast_to(wx, shape).astype(np.float64)
+        out["current_y"] = np.broadcast_to(wy, shape).astype(np.float64)
+    m = rc.measurement_noise(aux, state.steps)
+    if m is not None:
+        out.update(sensing_error_x=m.x, sensing_error_y=m.y, sensing_error_psi=m.psi,
+                   sensing_error_v=m.v)
+    if rc.actuation is not None:
+        out["applied_accel"] = aux["applied"][..., 0].copy()
+        out["applied_yaw_rate"] = aux["applied"][..., 1].copy()
+    if rc.link is not None:
+        _, aoi = rc.received(aux, state.t)
+        aoi[:, 0] = 0.0
+        out["aoi"] = aoi
+        out["packet_received"] = aux["received"].astype(np.int64)
+        out["packets_lost"] = aux["lost"].copy()
+    return out
+
+
 #: (key, type per agent, unit, meaning) of the ParallelEnv's per-agent infos
 _INFO_ROWS: tuple[tuple[str, str, str, str], ...] = (
     ("delta_s", "float", "m", "coordination error (S4; 0 for the leader)"),
@@ -73,4 +134,6 @@ def info_table() -> str:
     """Markdown table of the ParallelEnv's per-agent info keys (the same at reset and step)."""
     rows = ["| key | type | unit | meaning |", "|---|---|---|---|"]
     rows += [f"| `{k}` | {typ} | {unit} | {meaning} |" for k, typ, unit, meaning in _INFO_ROWS]
+    rows += [f"| `{k}` | {typ} | {unit} | {meaning}; only with `Scenario.conditions.{on}` |"
+             for k, typ, unit, meaning, on in CONDITION_INFO_ROWS]
     return "\n".join(rows)

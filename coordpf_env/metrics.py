@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -46,6 +46,9 @@ class Trajectory:
     reward: FloatArray
     terminated: bool = False
     truncated: bool = False
+    #: the realised operating conditions (S8) at each step boundary, (T+1, N) each, keyed
+    #: as in the infos (:func:`coordpf_env.infos.condition_infos`); empty without them
+    conditions: dict[str, FloatArray] = field(default_factory=dict)
 
     @property
     def dt(self) -> float:
@@ -53,8 +56,11 @@ class Trajectory:
 
     def to_csv(self, path: str | FsPath) -> None:
         """One row per step boundary and vehicle; commands are those applied after it."""
-        names = [f.name for f in fields(self) if isinstance(getattr(self, f.name), np.ndarray)
-                 and getattr(self, f.name).ndim == 2]
+        columns = {f.name: getattr(self, f.name) for f in fields(self)
+                   if isinstance(getattr(self, f.name), np.ndarray)
+                   and getattr(self, f.name).ndim == 2}
+        columns.update(self.conditions)
+        names = list(columns)
         steps, n = self.x.shape
         with open(path, "w", newline="") as fh:
             w = csv.writer(fh)
@@ -63,7 +69,7 @@ class Trajectory:
                 for i in range(n):
                     row = []
                     for name in names:
-                        arr = getattr(self, name)
+                        arr = columns[name]
                         row.append(repr(float(arr[k, i])) if k < arr.shape[0] else "")
                     w.writerow([k, repr(float(self.t[k])), i, *row])
 

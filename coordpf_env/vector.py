@@ -46,7 +46,7 @@ from gymnasium.vector.utils import batch_space
 from coordpf_env.core import FleetState
 from coordpf_env.env import agent_ids, check_flag, resolve_scenario
 from coordpf_env.gym_env import learned_vehicle_and_others
-from coordpf_env.infos import DETAIL_KEY, nested_terms, reward_infos
+from coordpf_env.infos import DETAIL_KEY, condition_infos, nested_terms, reward_infos
 from coordpf_env.policy import Policy
 from coordpf_env.scenario import Scenario
 from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
@@ -172,8 +172,15 @@ class _TaskVectorEnv(VectorEnv):
 
     def _infos(self, err: np.ndarray, delta_s: np.ndarray, res: StepResult | None,
                live: np.ndarray) -> dict[str, Any]:
-        return _vector_layout(self._flat_infos(err, delta_s, res, live), self.num_envs,
-                              self.info_detail)
+        flat = self._flat_infos(err, delta_s, res, live)
+        assert self.worlds.state is not None  # restarted worlds already re-drawn
+        for key, value in condition_infos(self.task.core, self.worlds.state).items():
+            flat[key] = self._per_world(value)  # S8: realised conditions
+        return _vector_layout(flat, self.num_envs, self.info_detail)
+
+    def _per_world(self, value: np.ndarray) -> np.ndarray:
+        """A (W, N) per-vehicle info as this view reports it."""
+        raise NotImplementedError
 
     def _reward(self, res: StepResult) -> np.ndarray:
         raise NotImplementedError
@@ -295,6 +302,9 @@ class FleetVectorEnv(_TaskVectorEnv):
     def _reward(self, res: StepResult) -> np.ndarray:
         return np.mean(res.reward, axis=1)
 
+    def _per_world(self, value: np.ndarray) -> np.ndarray:
+        return value.copy()
+
     def _flat_infos(self, err: np.ndarray, delta_s: np.ndarray, res: StepResult | None,
                     live: np.ndarray) -> dict[str, Any]:
         w, n = self.num_envs, self.n_vehicles
@@ -365,6 +375,9 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
 
     def _reward(self, res: StepResult) -> np.ndarray:
         return res.reward[:, self.vehicle].copy()
+
+    def _per_world(self, value: np.ndarray) -> np.ndarray:
+        return value[:, self.vehicle].copy()
 
     def _flat_infos(self, err: np.ndarray, delta_s: np.ndarray, res: StepResult | None,
                     live: np.ndarray) -> dict[str, Any]:
