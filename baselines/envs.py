@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from baselines.lyapunov import LyapunovController
+from baselines.lyapunov import LyapunovController, lyapunov_policy
 from coordpf_env.env import resolve_scenario
 from coordpf_env.gym_env import SingleVehicleEnv
 from coordpf_env.policy import Policy
@@ -21,7 +21,7 @@ from coordpf_env.vector import SingleVehicleVectorEnv
 
 def _reference(scenario: str | Scenario, overrides: dict[str, Any],
                max_steps: int | None = None) -> LyapunovController:
-    return LyapunovController(limits=resolve_scenario(scenario, max_steps, dict(overrides)).limits)
+    return lyapunov_policy(resolve_scenario(scenario, max_steps, dict(overrides)))
 
 
 def single_vehicle_env(scenario: str | Scenario = "paper", others: Policy | None = None,

@@ -412,8 +412,9 @@ class FleetCore:
         The intersection of two boxes, each holding every position an episode can reach:
 
         - start + drive: the start positions (every position a random start can draw)
-          widened by the farthest drive of a horizon, (v_max + a_max h) * horizon (an
-          RK4 stage's speed can pass v_max by a_max h, h the sub-step).
+          widened by the farthest drive of a horizon, (v_max + a_max h + |w|_max) *
+          horizon (an RK4 stage's speed can pass v_max by a_max h, h the sub-step; a
+          current (S8a) adds at most its largest speed).
         - path + corridor: while an episode runs, each vehicle is within sqrt(2) *
           corridor of its target (|s_e|, |y_e| <= corridor), and the target's baseline
           arc length moves at |sigma'| <= (k1 (corridor + 2 step) + v_max) / min(1 - d
@@ -425,7 +426,8 @@ class FleetCore:
         """
         sc = self.scenario
         h = sc.dt / sc.substeps
-        speed = self.v_max + self.a_max * h
+        current = sc.conditions.current if sc.conditions is not None else None
+        speed = self.v_max + self.a_max * h + (current.max_speed() if current is not None else 0.0)
         step = speed * sc.dt
         spacing = 0.05
         st = sc.start

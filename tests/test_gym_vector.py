@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import warnings
@@ -14,10 +15,12 @@ from gymnasium.vector import AutoresetMode
 from baselines.envs import single_vehicle_env, single_vehicle_vector_env
 from coordpf_env.gym_env import FleetEnv
 from coordpf_env.registration import FLEET_ID, SINGLE_VEHICLE_ID, register_envs
-from coordpf_env.scenario import get_scenario
+from coordpf_env.scenario import SCENARIOS, get_scenario
 from coordpf_env.vector import FleetVectorEnv, SingleVehicleVectorEnv
 
 NARROW = get_scenario("line", horizon=4.0, corridor=3.5)
+#: the same under every operating condition (S8): draws and infos must match too
+HARSH = dataclasses.replace(NARROW, conditions=SCENARIOS["paper_harsh"].conditions)
 W = 3
 
 
@@ -41,15 +44,16 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("detail", [False, True])
+@pytest.mark.parametrize(("detail", "sc"), [(False, NARROW), (True, NARROW), (False, HARSH)],
+                         ids=["ideal", "ideal-detail", "harsh"])
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_matches_sync_vector_env_of_single_envs(case: str, detail: bool) -> None:
+def test_matches_sync_vector_env_of_single_envs(case: str, detail: bool, sc) -> None:
     """Spaces, observations, rewards, flags and infos (keys, masks, dtypes) bit for bit."""
     make_single, make_vec, adim = CASES[case]
-    ref = gym.vector.SyncVectorEnv([lambda: make_single(NARROW, info_detail=detail)
+    ref = gym.vector.SyncVectorEnv([lambda: make_single(sc, info_detail=detail)
                                     for _ in range(W)],
                                    autoreset_mode=AutoresetMode.NEXT_STEP)
-    vec = make_vec(NARROW, info_detail=detail)
+    vec = make_vec(sc, info_detail=detail)
     assert vec.single_observation_space == ref.single_observation_space
     assert vec.single_action_space == ref.single_action_space
     assert vec.observation_space == ref.observation_space
@@ -58,7 +62,7 @@ def test_matches_sync_vector_env_of_single_envs(case: str, detail: bool) -> None
         assert_same(x, y)
     rng = np.random.default_rng(1)
     ends = {"term": 0, "trunc": 0}
-    for _ in range(4 * NARROW.max_steps):
+    for _ in range(4 * sc.max_steps):
         act = rng.uniform(-1.2, 1.2, (W, adim)).astype(np.float32)
         act[0, :2] = (1.0, 0.4)  # sub-env 0 leaves the corridor
         expected, got = ref.step(act), vec.step(act)

@@ -10,6 +10,8 @@ under the same actions.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -17,11 +19,13 @@ pytest.importorskip("stable_baselines3")
 
 from agents.vec_env import CoordPFVecEnv  # noqa: E402
 from coordpf_env.env import CoordPFParallelEnv  # noqa: E402
-from coordpf_env.scenario import get_scenario  # noqa: E402
+from coordpf_env.scenario import SCENARIOS, get_scenario  # noqa: E402
 from coordpf_env.task import FleetTask  # noqa: E402
 
 #: short episodes with a narrow corridor: both terminations and truncations happen
 NARROW = get_scenario("line", horizon=4.0, corridor=3.5)
+#: the same under every operating condition (S8): its draws must follow the seeds too
+HARSH = dataclasses.replace(NARROW, conditions=SCENARIOS["paper_harsh"].conditions)
 SEED = 21
 
 
@@ -101,14 +105,15 @@ def _compare(venv: CoordPFVecEnv, refs: list, slots: list[slice], steps: int,
     return n_term, n_trunc
 
 
+@pytest.mark.parametrize("scenario", [NARROW, HARSH], ids=["ideal", "harsh"])
 @pytest.mark.parametrize("ref_cls", [_ParallelRef, _TaskRef])
-def test_vecenv_matches_independent_worlds(ref_cls) -> None:
-    w, n = 4, NARROW.n_vehicles
-    venv = CoordPFVecEnv(NARROW, w)
+def test_vecenv_matches_independent_worlds(ref_cls, scenario) -> None:
+    w, n = 4, scenario.n_vehicles
+    venv = CoordPFVecEnv(scenario, w)
     venv.seed(SEED)
-    refs = [ref_cls(NARROW, SEED + k * n) for k in range(w)]
+    refs = [ref_cls(scenario, SEED + k * n) for k in range(w)]
     slots = [slice(k * n, (k + 1) * n) for k in range(w)]
-    n_term, n_trunc = _compare(venv, refs, slots, 3 * NARROW.max_steps, turn=slice(0, n))
+    n_term, n_trunc = _compare(venv, refs, slots, 3 * scenario.max_steps, turn=slice(0, n))
     assert n_term > 0 and n_trunc > 0  # both kinds of episode end were exercised
 
 
