@@ -1,6 +1,6 @@
 """``coordpf eval``: any policy through the ParallelEnv rollout loop, with the S7 metrics.
 
-    coordpf eval --policy runs/NAME|ppo|lyapunov|lyapunov:gamma=0.1|zero|random \\
+    coordpf eval --policy runs/NAME|ppo|lyapunov|lyapunov:gamma=0.1|ilos|zero|random \\
                  --scenario paper [--episodes K] [--seed S] [--json FILE] [--trust] [--debug]
 
 Episode e is ``rollout(env, policy, seed=S + e)`` on a
@@ -117,7 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "anything; a legacy SB3 folder (*.zip, *.pkl) needs --trust, "
                              "because loading it runs code stored in its files.")
     p.add_argument("--policy", required=True,
-                   help="lyapunov[:gain=value,...], zero, random[:seed=N], ppo (the shipped "
+                   help="lyapunov[:gain=value,...], ilos[:gain=value,...], zero, random[:seed=N], "
+                        "ppo (the shipped "
                         "policy), or a run folder / one of its states")
     p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS),
                    help="preset (default paper)")

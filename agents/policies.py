@@ -7,6 +7,10 @@ here, so they accept the same names:
 
 - ``"lyapunov"``: the paper's controller (SPEC S5) with the scenario's limits;
   ``"lyapunov:gamma=0.1,k2=2"`` overrides :class:`~baselines.lyapunov.LyapunovGains`.
+- ``"ilos"``: integral line-of-sight steering with the same speed law and coordination
+  (:mod:`baselines.ilos`; recurrent: its integrators are the policy state), with the
+  scenario's control period and limits; ``"ilos:delta=5,sigma=0.3"`` overrides
+  :class:`~baselines.ilos.ILOSGains`.
 - ``"zero"``: zero commands; ``"random"`` (``"random:seed=3"``): uniform actions.
 - ``"ppo"``: the shipped policy :data:`PRETRAINED`.
 - a run folder written by ``coordpf train ppo``, or one of its states (``best/``,
@@ -31,7 +35,7 @@ import dataclasses
 import json
 import pickle
 from pathlib import Path as FsPath
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -50,12 +54,14 @@ from coordpf_env.policy import Policy, RandomPolicy, ZeroPolicy
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.validate import check_seed, fail
 
+_G = TypeVar("_G")
+
 #: The shipped PPO policy (``"ppo"``).
 PRETRAINED = FsPath(__file__).resolve().parent / "pretrained" / "ppo_v0"
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"
 LEGACY_BEST_FILE = "best_model.zip"
-NAMED = ("lyapunov", "zero", "random", "ppo")
+NAMED = ("lyapunov", "ilos", "zero", "random", "ppo")
 TRUST_HINT = ("loading it unpickles objects stored in its files, which can run arbitrary code: "
               "pass --trust only for files you made or trust, or convert them once with "
               "'python -m agents.convert_legacy SRC DST --trust'")
@@ -240,6 +246,20 @@ def _seed(spec: str, text: str) -> int:
     return seed
 
 
+def _gains(spec: str, cls: type[_G], params: dict[str, str]) -> _G:
+    """A controller's gains dataclass ``cls`` from a spec's ``name=number`` parameters."""
+    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(params) - fields)
+    if unknown:
+        raise ValueError(f"policy spec {spec!r}: unknown {cls.__name__} field(s) "
+                         f"{unknown}; allowed: {sorted(fields)}")
+    values = {k: _number(spec, k, v) for k, v in params.items()}
+    try:
+        return cls(**values)
+    except ValueError as err:
+        raise ValueError(f"policy spec {spec!r}: {err}") from None
+
+
 def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = False) -> Policy:
     """The policy named by ``spec`` for ``scenario`` (see the module docstring).
 
@@ -261,16 +281,11 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
         if name == "lyapunov":
             from baselines.lyapunov import LyapunovController, LyapunovGains
 
-            fields = {f.name for f in dataclasses.fields(LyapunovGains)}
-            unknown = sorted(set(params) - fields)
-            if unknown:
-                raise ValueError(f"policy spec {spec!r}: unknown LyapunovGains field(s) "
-                                 f"{unknown}; allowed: {sorted(fields)}")
-            gains = {k: _number(spec, k, v) for k, v in params.items()}
-            try:
-                return LyapunovController(LyapunovGains(**gains), limits=sc.limits)
-            except ValueError as err:
-                raise ValueError(f"policy spec {spec!r}: {err}") from None
+            return LyapunovController(_gains(spec, LyapunovGains, params), limits=sc.limits)
+        if name == "ilos":
+            from baselines.ilos import ILOSGains, ilos_policy
+
+            return ilos_policy(sc, _gains(spec, ILOSGains, params))
         if name == "zero":
             if params:
                 raise ValueError(f"policy spec {spec!r}: 'zero' takes no parameters")
@@ -284,7 +299,8 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
     path = FsPath(resolve_spec(spec))
     if not path.exists():
         raise ValueError(f"policy {spec!r}: no such file or directory (a policy is one of "
-                         f"{list(NAMED)}, optionally 'lyapunov:gamma=0.1', or a training run "
+                         f"{list(NAMED)}, optionally 'lyapunov:gamma=0.1' or 'ilos:delta=5', or a "
+                         "training run "
                          "folder)")
     # --- a coordpf train rllib run folder (its marker file): agents.rllib_policy
     from agents.rllib_policy import is_rllib_run, load_rllib

@@ -2,7 +2,8 @@
 
 It reads each agent's observation vector only (layout in
 :mod:`coordpf_env.observation`) plus its fixed gains; the S2/S5 pieces come from
-:mod:`coordpf_env.frenet`, so this file reads like the paper:
+:mod:`coordpf_env.frenet` and the speed law from :mod:`baselines.commands`, so this
+file reads like the paper:
 
     delta   = -sign(v) theta_a tanh(k_delta y_e)                         (7)
     r       = kappa s_dot + delta_dot - k2 (psi_e - delta)
@@ -21,9 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from baselines.commands import normalised_action, scenario_of, speed_law
 from coordpf_env.frenet import approach_angle, approach_angle_rate, error_rates, sinc_diff
 from coordpf_env.observation import unpack
-from coordpf_env.scenario import Scenario, VehicleLimits, get_scenario
+from coordpf_env.scenario import VehicleLimits
 from coordpf_env.validate import GAIN_MAX, Number, spec, validate_fields
 
 _GAIN = Number(0.0, GAIN_MAX, lo_open=True)
@@ -70,22 +72,16 @@ class LyapunovController:
         delta_dot = approach_angle_rate(o.y_e, y_e_dot, o.v, g.theta_a, g.k_delta)
         r = (o.kappa * o.s_dot + delta_dot - g.k2 * (o.psi_e - delta)
              - g.gamma * o.y_e * o.v * sinc_diff(o.psi_e, delta))
-        a = o.v_d_dot - g.k4 * (o.v - o.v_d)
-        return a, r
+        return speed_law(o, g.k4), r
 
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Policy interface: normalised actions (..., 2) in [-1, 1] (float32)."""
         a, r = self.command(observation)
-        act = np.stack([a / self.limits.a_max, r / self.limits.r_max], axis=-1)
-        return np.clip(act, -1.0, 1.0).astype(np.float32), state
+        return normalised_action(a, r, self.limits), state
 
 
 def lyapunov_policy(env_or_scenario: Any) -> LyapunovController:
     """The reference controller (default gains) for an env view, a Scenario or a preset name."""
-    sc = getattr(env_or_scenario, "scenario", env_or_scenario)
-    if not isinstance(sc, str | Scenario):
-        raise ValueError(f"lyapunov_policy needs an env, a Scenario or a preset name, "
-                         f"got {env_or_scenario!r}")
-    return LyapunovController(limits=get_scenario(sc).limits)
+    return LyapunovController(limits=scenario_of(env_or_scenario, "lyapunov_policy").limits)

@@ -17,9 +17,10 @@ cluster to scale out); a job's result depends only on the job, so the output doe
 not depend on the worker count, the order or where the jobs ran.
 
 A policy spec is ``lyapunov`` / ``lyapunov:gamma=0.1,k2=2`` (the S5 controller with
-gain overrides), ``zero``, ``random`` (seeded per case), ``ppo`` (the shipped
-:data:`PRETRAINED` policy), a training run folder, or ``NAME=RUN1,RUN2,...``: several
-training seeds of one configuration, aggregated as a group (IQM with stratified
+gain overrides), ``ilos`` / ``ilos:delta=5`` (integral LOS, :mod:`baselines.ilos`),
+``zero``, ``random`` (seeded per case), ``ppo`` (the shipped :data:`PRETRAINED` policy),
+a training run folder, or ``NAME=RUN1,RUN2,...``: several training seeds of one
+configuration, aggregated as a group (IQM with stratified
 bootstrap, probability of improvement over the reference, see
 :mod:`benchmarks.stats`).
 
@@ -386,7 +387,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--suite", choices=SUITES, default="full",
                    help=f"evaluation suite ({SUITE_VERSION})")
     p.add_argument("--policy", action="append", default=[], metavar="SPEC",
-                   help="lyapunov[:gamma=0.1,...] | zero | random | ppo | RUN_DIR | "
+                   help="lyapunov[:gamma=0.1,...] | ilos[:delta=5,...] | zero | random | ppo | "
+                        "RUN_DIR | "
                         "NAME=RUN1,RUN2,... (repeatable; default: lyapunov, "
                         "lyapunov:gamma=0.1 and ppo if shipped)")
     p.add_argument("--floors", action="store_true", help="add the zero and random floors")

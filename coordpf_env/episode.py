@@ -13,6 +13,7 @@ finite, while its record ends at the termination.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -86,6 +87,9 @@ def run_episodes(task: FleetTask, policy: Policy, state: FleetState,
         task: the step rules (``task.num_worlds`` worlds).
         policy: anything with the :class:`~coordpf_env.policy.Policy` ``predict``; it
             gets (W * N, D) observations and returns (W * N, 2) normalised actions.
+            Its returned state is passed back at the next step (SB3's recurrent
+            convention), with ``episode_start`` (W * N,) True for every row at the first
+            step and for the rows of a re-drawn world; stateless policies return None.
         state: the initial state of the W worlds (e.g. ``task.core.initial_state(rng)``).
         on_step: called with every :class:`~coordpf_env.task.StepResult` (a single-world
             env view uses it to follow the episode).
@@ -103,8 +107,12 @@ def run_episodes(task: FleetTask, policy: Policy, state: FleetState,
     terminated = np.zeros(w, dtype=bool)
     spare = np.random.default_rng(0)  # draws of the ignored re-started worlds
     k = 0
+    policy_state: Any = None  # a recurrent policy's state (SB3-style); None for the others
+    episode_start = np.ones(w * n, dtype=bool)
     while (end < 0).any():
-        action, _ = policy.predict(obs.reshape(w * n, -1), deterministic=True)
+        action, policy_state = policy.predict(obs.reshape(w * n, -1), state=policy_state,
+                                              episode_start=episode_start, deterministic=True)
+        episode_start = np.zeros(w * n, dtype=bool)
         check_action(action, who)
         res = task.step(state, np.asarray(action).reshape(w, n, 2))
         k += 1
@@ -120,6 +128,7 @@ def run_episodes(task: FleetTask, policy: Policy, state: FleetState,
             # keep finished worlds finite (a fresh copy: the records hold views)
             state = state.copy()
             task.core.reset_worlds(state, res.terminated, spare)
+            episode_start = np.repeat(res.terminated, n)  # their rows start afresh
             frame = task.core.frame(state)
             obs = task.observe(frame)
     return rec.trajectories(end, terminated)

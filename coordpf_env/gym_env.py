@@ -190,7 +190,8 @@ class SingleVehicleEnv(_TaskView):
             (the controlled vehicles still read their full observations).
         others: policy of the other vehicles (``predict`` on their (N, D) full
             observations); required (``baselines.envs.single_vehicle_env`` injects the
-            reference controller).
+            reference controller). A recurrent one gets its state back each step and
+            ``episode_start`` True (all N rows) on the first step after a reset.
         info_detail: add the nested ``reward_terms`` dict to ``info``.
         **overrides: Scenario fields.
 
@@ -212,6 +213,8 @@ class SingleVehicleEnv(_TaskView):
         self.observation_space = spaces.Box(self.task.obs_low[: self.obs_dim],
                                             self.task.obs_high[: self.obs_dim], dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
+        self._others_state: Any = None  # a recurrent ``others`` policy's state
+        self._others_start = np.ones(self.task.n_vehicles, dtype=bool)
 
     def _own(self, obs: np.ndarray) -> np.ndarray:
         return obs[0, self.vehicle, : self.obs_dim].copy()
@@ -219,6 +222,8 @@ class SingleVehicleEnv(_TaskView):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
         obs = self._reset_task(seed)
+        self._others_state = None
+        self._others_start[:] = True  # the others' next predict starts their episode
         return self._own(obs), self._info(self.sim_state, self.frame, None)
 
     def _info(self, state: FleetState, frame: Frame, res: StepResult | None) -> dict[str, Any]:
@@ -235,7 +240,10 @@ class SingleVehicleEnv(_TaskView):
         self._check_live()
         arr = check_action(action, f"action for {self.agent_id}", (ACTION_DIM,))
         assert self._obs is not None
-        joint, _ = self.others.predict(self._obs[0], deterministic=True)
+        joint, self._others_state = self.others.predict(
+            self._obs[0], state=self._others_state, episode_start=self._others_start.copy(),
+            deterministic=True)
+        self._others_start[:] = False
         joint = np.array(joint, dtype=np.float64).reshape(self.task.n_vehicles, ACTION_DIM)
         joint[self.vehicle] = arr
         res = self._step_task(joint[None])

@@ -331,7 +331,9 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
         minimal_obs: the learned vehicle observes (s_e, y_e, psi_e, delta_s) only.
         others: policy of the other vehicles (``predict`` on (n, D) full observations);
             required (``baselines.envs.single_vehicle_vector_env`` injects the reference
-            controller).
+            controller). A recurrent one gets its state back each step and
+            ``episode_start`` True for the rows of every sub-env on its first step after
+            a reset or an autoreset.
         max_episode_steps: horizon in steps (sets ``Scenario.horizon``).
         info_detail: add the nested ``reward_terms`` dict to the infos.
         **overrides: Scenario fields.
@@ -352,6 +354,15 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
                                                    dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
         self._finish_spaces()
+        self._others_state: Any = None  # a recurrent ``others`` policy's state
+        self._others_start = np.ones(self.num_envs * self.n_vehicles, dtype=bool)
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        out = super().reset(seed=seed, options=options)
+        self._others_state = None
+        self._others_start[:] = True  # every row starts an episode at the next predict
+        return out
 
     def _joint_action(self, actions: Any, live: np.ndarray) -> np.ndarray:
         actions = check_action(actions, "actions (shape (num_envs, 2))",
@@ -359,7 +370,12 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
         self._check_finite(actions[:, None], live)
         assert self._obs is not None
         n, d = self.n_vehicles, self._obs.shape[-1]
-        joint, _ = self.others.predict(self._obs.reshape(-1, d), deterministic=True)
+        joint, self._others_state = self.others.predict(
+            self._obs.reshape(-1, d), state=self._others_state,
+            episode_start=self._others_start.copy(), deterministic=True)
+        # a restarting sub-env ignores this step's actions and is re-drawn now: its rows
+        # start their episode at the next predict
+        self._others_start = np.repeat(~live, n)
         joint = np.array(joint, dtype=np.float64).reshape(self.num_envs, n, ACTION_DIM)
         joint[:, self.vehicle] = actions
         return np.where(live[:, None, None], joint, 0.0)
