@@ -49,7 +49,7 @@ from agents.run_folder import (
     is_state,
     read_state,
 )
-from coordpf_env.observation import MINIMAL_DIM, OBS_DIM
+from coordpf_env.observation import MINIMAL_DIM, OBS_DIM, observation_names
 from coordpf_env.policy import Policy, RandomPolicy, ZeroPolicy
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.validate import check_seed, fail
@@ -281,7 +281,8 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
         if name == "lyapunov":
             from baselines.lyapunov import LyapunovController, LyapunovGains
 
-            return LyapunovController(_gains(spec, LyapunovGains, params), limits=sc.limits)
+            return LyapunovController(_gains(spec, LyapunovGains, params), limits=sc.limits,
+                                      names=observation_names(sc))
         if name == "ilos":
             from baselines.ilos import ILOSGains, ilos_policy
 

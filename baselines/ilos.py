@@ -58,7 +58,7 @@ from numpy.typing import ArrayLike
 
 from baselines.commands import normalised_action, scenario_of, speed_law
 from coordpf_env.frenet import error_rates, wrap_to_pi
-from coordpf_env.observation import unpack
+from coordpf_env.observation import OBS_NAMES, observation_names, unpack
 from coordpf_env.paths import FloatArray
 from coordpf_env.scenario import VehicleLimits
 from coordpf_env.validate import (
@@ -126,22 +126,26 @@ class ILOSController:
         gains: controller gains.
         limits: vehicle limits, used only to normalise commands into the env's
             [-1, 1] action box in :meth:`predict` (the env scales them back).
+        names: the observation layout (``observation_names(scenario)``; the base
+            layout by default); the law reads the base fields by name.
     """
 
     def __init__(self, dt: float, gains: ILOSGains | None = None,
-                 limits: VehicleLimits | None = None) -> None:
+                 limits: VehicleLimits | None = None,
+                 names: tuple[str, ...] = OBS_NAMES) -> None:
         self.dt = check("ILOSController.dt", dt, Number(DT_MIN, DT_MAX, unit="s"))
         self.gains = gains if gains is not None else ILOSGains()
         self.limits = limits if limits is not None else VehicleLimits()
+        self.names = names
 
     def command(self, observation: np.ndarray, y_int: ArrayLike
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Physical command and integrator rate for observations (..., OBS_DIM).
+        """Physical command and integrator rate for observations laid out as ``names``.
 
         Returns:
             (a [m/s^2], r [rad/s], y_int_dot), each of the batch shape.
         """
-        o = unpack(observation)
+        o = unpack(observation, self.names)
         g = self.gains
         chi_r = los_angle(o.y_e, y_int, g.delta, g.sigma)
         _, y_e_dot, _ = error_rates(o.s_e, o.y_e, o.psi_e, o.v, 0.0, o.kappa, o.s_dot)
@@ -176,7 +180,7 @@ class ILOSController:
         """Policy interface (SB3's, recurrent): normalised actions (..., 2) and the new state.
 
         Args:
-            observation: (..., OBS_DIM) full observations.
+            observation: (..., D) full observations laid out as ``names``.
             state: the integrators y_int of the rows (batch shape), as returned by the
                 previous call; None is all zeros.
             episode_start: bool per row; True zeroes that row's integrator first.
@@ -192,6 +196,7 @@ class ILOSController:
 
 
 def ilos_policy(env_or_scenario: Any, gains: ILOSGains | None = None) -> ILOSController:
-    """ILOS for an env view, a Scenario or a preset name: its control period and limits."""
+    """ILOS for an env view, a Scenario or a preset name: its control period, limits and
+    observation layout."""
     sc = scenario_of(env_or_scenario, "ilos_policy")
-    return ILOSController(sc.dt, gains, limits=sc.limits)
+    return ILOSController(sc.dt, gains, limits=sc.limits, names=observation_names(sc))

@@ -1,6 +1,7 @@
 """ILOS (baselines.ilos): the formulas by hand, convergence with the reference coordination,
-the integrator as threaded policy state (run_episodes, SingleVehicleEnv, the vector env),
-and validation of gains and specs."""
+the cross current it compensates and the paper's law does not (S8a), the integrator as
+threaded policy state (run_episodes, SingleVehicleEnv, the vector env), and validation of
+gains and specs."""
 
 from __future__ import annotations
 
@@ -12,12 +13,14 @@ import pytest
 
 from agents.policies import load_policy
 from baselines.ilos import ILOSController, ILOSGains, ilos_policy, integrator_rate, los_angle
-from baselines.lyapunov import LyapunovController
+from baselines.lyapunov import LyapunovController, lyapunov_policy
+from coordpf_env.conditions import Conditions, ConstantCurrent
 from coordpf_env.core import PSI, FleetState
 from coordpf_env.episode import run_episodes
 from coordpf_env.gym_env import SingleVehicleEnv
+from coordpf_env.metrics import Trajectory
 from coordpf_env.observation import Obs, pack
-from coordpf_env.scenario import get_scenario
+from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.simulate import simulate
 from coordpf_env.task import FleetTask
 from coordpf_env.vector import SingleVehicleVectorEnv
@@ -100,6 +103,46 @@ def test_converges_in_still_water_with_coordination(name: str, horizon: float) -
     assert np.max(np.abs(traj.delta_s[-1])) < 0.05  # the S4 coordination converged too
     # it starts away from the formation: convergence is not the initial condition
     assert np.max(traj.formation_error[0]) > 1.0
+
+
+# ----------------------------------------------------------------- S8a cross current
+def late_cross_track(traj: Trajectory) -> np.ndarray:
+    """Mean |y_e| per vehicle over the last quarter of the episode [m]."""
+    return np.mean(np.abs(traj.y_e[len(traj.t) * 3 // 4:]), axis=0)
+
+
+def cross_current_line(speed: float, direction: float) -> Scenario:
+    return get_scenario("line", horizon=50.0,
+                        conditions=Conditions(current=ConstantCurrent(speed, direction)))
+
+
+@pytest.mark.parametrize("speed, direction", [(0.2, math.pi / 2), (0.3, -math.pi / 2)])
+def test_ilos_removes_the_cross_current_offset_the_paper_law_keeps(speed: float,
+                                                                   direction: float) -> None:
+    """A line heading east under a steady current across it (S8a): the paper's law settles
+    at a cross-track offset, ILOS holds the crab angle asin(w / v) on the path."""
+    sc = cross_current_line(speed, direction)
+    lyap = simulate(sc, lyapunov_policy(sc), seed=0)
+    ilos = simulate(sc, ilos_policy(sc), seed=0)
+    assert not lyap.terminated and not ilos.terminated
+    kept, removed = late_cross_track(lyap), late_cross_track(ilos)
+    assert np.all(kept > 0.5 * speed), kept  # measured 0.20 m at 0.2 m/s, 0.31 m at 0.3 m/s
+    assert np.all(removed < 0.01), removed  # measured < 5e-4 m
+    # the heading differs from the course by the crab angle, into the current
+    crab = -math.copysign(1.0, direction) * np.arcsin(speed / ilos.v[-1])
+    np.testing.assert_allclose(ilos.psi_e[-1], crab, atol=1e-3)
+
+
+@pytest.mark.slow
+def test_ilos_on_paper_current() -> None:
+    """The paper's circle under its 0.2 m/s northward current: the current turns relative
+    to the path, so ILOS tracks a slowly changing crab angle; still far inside the offset
+    the paper's law keeps."""
+    sc = get_scenario("paper_current")
+    kept = late_cross_track(simulate(sc, lyapunov_policy(sc), seed=0))
+    removed = late_cross_track(simulate(sc, ilos_policy(sc), seed=0))
+    assert np.all(kept > 0.1), kept  # measured 0.196 m, 0.161 m
+    assert np.all(removed < 0.2 * kept), (removed, kept)  # measured 0.011 m, 0.010 m
 
 
 # ----------------------------------------------------------------- policy state
