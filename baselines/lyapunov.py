@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from coordpf_env.frenet import approach_angle, approach_angle_rate, error_rates, sinc_diff
-from coordpf_env.observation import unpack
+from coordpf_env.observation import Obs, unpack
 from coordpf_env.scenario import Scenario, VehicleLimits, get_scenario
 from coordpf_env.validate import GAIN_MAX, Number, spec, validate_fields
 
@@ -47,6 +47,20 @@ class LyapunovGains:
         validate_fields(self)
 
 
+def s5_yaw_rate(o: Obs, g: LyapunovGains) -> np.ndarray:
+    """S5 yaw rate (9b) from the named observation ``o`` [rad/s]."""
+    delta = approach_angle(o.y_e, o.v, g.theta_a, g.k_delta)
+    _, y_e_dot, _ = error_rates(o.s_e, o.y_e, o.psi_e, o.v, 0.0, o.kappa, o.s_dot)
+    delta_dot = approach_angle_rate(o.y_e, y_e_dot, o.v, g.theta_a, g.k_delta)
+    return (o.kappa * o.s_dot + delta_dot - g.k2 * (o.psi_e - delta)
+            - g.gamma * o.y_e * o.v * sinc_diff(o.psi_e, delta))
+
+
+def s5_accel(o: Obs, g: LyapunovGains) -> np.ndarray:
+    """S5 acceleration (10) from the named observation ``o`` [m/s^2]."""
+    return o.v_d_dot - g.k4 * (o.v - o.v_d)
+
+
 class LyapunovController:
     """Reference policy: the S5 law on observation vectors.
 
@@ -64,14 +78,7 @@ class LyapunovController:
     def command(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Physical command (a [m/s^2], r [rad/s]) for observations (..., OBS_DIM)."""
         o = unpack(observation)
-        g = self.gains
-        delta = approach_angle(o.y_e, o.v, g.theta_a, g.k_delta)
-        _, y_e_dot, _ = error_rates(o.s_e, o.y_e, o.psi_e, o.v, 0.0, o.kappa, o.s_dot)
-        delta_dot = approach_angle_rate(o.y_e, y_e_dot, o.v, g.theta_a, g.k_delta)
-        r = (o.kappa * o.s_dot + delta_dot - g.k2 * (o.psi_e - delta)
-             - g.gamma * o.y_e * o.v * sinc_diff(o.psi_e, delta))
-        a = o.v_d_dot - g.k4 * (o.v - o.v_d)
-        return a, r
+        return s5_accel(o, self.gains), s5_yaw_rate(o, self.gains)
 
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,

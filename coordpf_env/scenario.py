@@ -33,6 +33,15 @@ from coordpf_env.paths import (
     racetrack,
 )
 from coordpf_env.speed import SineSpeed, SpeedProfile, as_profile
+from coordpf_env.vehicles import (
+    AUV3DOF,
+    VEHICLE_NAMES,
+    VEHICLE_SPEC,
+    DynamicUnicycle,
+    Kinematic,
+    VehicleModel,
+    as_vehicle,
+)
 from coordpf_env.validate import (
     AnyOf,
     Instance,
@@ -183,6 +192,11 @@ class Scenario:
         corridor: an episode terminates when any vehicle's |s_e| or |y_e| exceeds it
             [m], in (0, 1e4].
         reward: reward weights.
+        vehicle: the fleet's vehicle model (SPEC S9): a :class:`Kinematic`,
+            :class:`DynamicUnicycle` or :class:`AUV3DOF` instance, or one of the names
+            ``"kinematic"`` (default), ``"dynamic_unicycle"``, ``"auv3dof"`` (default
+            parameters). A dynamic model's top speed must exceed the largest reference
+            speed; ``limits`` then bounds only the speed (observation box, references).
     """
 
     name: str = field(metadata=spec(Text()))
@@ -206,9 +220,11 @@ class Scenario:
         Number(0.0, V.CORRIDOR_MAX, lo_open=True, unit="m")))
     reward: RewardWeights = field(default_factory=RewardWeights,
                                   metadata=spec(Instance((RewardWeights,))))
+    vehicle: VehicleModel = field(default_factory=Kinematic, metadata=spec(VEHICLE_SPEC))
 
     def __post_init__(self) -> None:
         validate_fields(self)
+        object.__setattr__(self, "vehicle", as_vehicle(self.vehicle))
         n = self.n_vehicles
         if self.offsets[0] != 0.0:
             raise V.fail("Scenario.offsets[0]", self.offsets[0],
@@ -246,6 +262,12 @@ class Scenario:
                          f"must exceed the largest reference speed {v_ref_max:.4f} m/s "
                          f"(max (1 - d kappa) max(v1_d) + k_v with v1_d = {self.v1_d!r}, "
                          f"k_v = {self.k_v!r} m/s)")
+        top = self.vehicle.top_speed()
+        if v_ref_max >= top:
+            raise V.fail(f"{type(self.vehicle).__name__}.force_max",
+                         getattr(self.vehicle, "force_max", None),
+                         f"the vehicle's top speed {top:.4f} m/s must exceed the largest "
+                         f"reference speed {v_ref_max:.4f} m/s (S9)")
         v_max = self.limits.v_max
         if isinstance(self.start, FixedStart):
             if len(self.start.positions) != self.n_vehicles:
@@ -282,6 +304,10 @@ class Scenario:
 def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """A JSON-ready description of a scenario (path class name included)."""
     out = dataclasses.asdict(scenario)
+    if isinstance(scenario.vehicle, Kinematic):
+        del out["vehicle"]  # the default model: config hashes of kinematic scenarios unchanged
+    else:
+        out["vehicle"] = {"type": type(scenario.vehicle).__name__, **out["vehicle"]}
     out["path"] = {"type": type(scenario.path).__name__, **dataclasses.asdict(scenario.path)}  # type: ignore[call-overload]
     out["start"] = {"type": type(scenario.start).__name__, **out["start"]}
     return out
@@ -391,6 +417,6 @@ def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:
 
 
 __all__ = [
-    "Composite", "FixedStart", "RandomStart", "RewardWeights", "SCENARIOS", "Scenario",
+    "AUV3DOF", "Composite", "DynamicUnicycle", "FixedStart", "Kinematic", "VEHICLE_NAMES", "RandomStart", "RewardWeights", "SCENARIOS", "Scenario",
     "VehicleLimits", "config_hash", "get_scenario", "scenario_dict",
 ]

@@ -1,0 +1,271 @@
+"""Vehicle models of a fleet (SPEC S9): the one home of each model's equations of motion.
+
+A :class:`~coordpf_env.scenario.Scenario` picks one model for all its vehicles:
+
+* :class:`Kinematic` (S1, the default): commands are acceleration a and yaw rate r.
+* :class:`DynamicUnicycle` (paper eq. 2 with linear damping): states v and r, inputs
+  force F and torque N, ``v' = (F - d_v v)/m``, ``r' = (N - d_r r)/I``.
+* :class:`AUV3DOF`: an underactuated 3-DOF underwater vehicle (paper eqs. 3-5) in the
+  standard manoeuvring form with diagonal added mass (e.g. Fossen 2021), with surge u,
+  sway v, yaw rate r and no sway input:
+
+      m_u u' - m_v v r + d_u(u) = F
+      m_v v' + m_u u r + d_v(v) = 0
+      m_r r' - (m_u - m_v) u v + d_r(r) = Gamma
+
+  m_u = m - X_udot, m_v = m - Y_vdot, m_r = I_z - N_rdot; d_k(x) = d_k1 x + d_k2 |x| x.
+  (m_u - m_v) u v is the Munk moment (destabilising for a slender body, m_v > m_u).
+  The paper's eq. 4 is garbled ("m_ur = m_Y - r", sway damping in the yaw row): the
+  form above is SPEC S9's.
+
+The state rows after the kinematic five (x, y, psi, v, sigma; see
+:mod:`coordpf_env.core`) are each model's :attr:`~VehicleModel.extra_rows`; ``v``
+is the surge (forward) speed. The normalised action (-1..1)^2 is scaled by
+:meth:`~VehicleModel.input_bounds`. Currents (S8a) act on the relative velocity:
+the ground velocity is R(psi) [u, v] + w, and these equations hold for [u, v] relative
+to the water.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from coordpf_env import validate as V
+from coordpf_env.paths import FloatArray
+from coordpf_env.validate import Number, spec, validate_fields
+
+__all__ = [
+    "AUV3DOF",
+    "DynamicUnicycle",
+    "Kinematic",
+    "VEHICLE_NAMES",
+    "VehicleModel",
+    "as_vehicle",
+]
+
+#: Largest mass [kg], inertia [kg m^2], damping coefficient and input bound accepted.
+PHYSICAL_MAX = 1e6
+
+
+def _positive(unit: str) -> Any:
+    return spec(Number(0.0, PHYSICAL_MAX, lo_open=True, unit=unit))
+
+
+def _nonneg(unit: str) -> Any:
+    return spec(Number(0.0, PHYSICAL_MAX, unit=unit))
+
+
+def _added_mass(unit: str) -> Any:  # hydrodynamic derivatives X_udot, Y_vdot, N_rdot <= 0
+    return spec(Number(-PHYSICAL_MAX, 0.0, unit=unit))
+
+
+class VehicleModel:
+    """Base of the models: the rows they add and the scale of their inputs."""
+
+    #: name accepted by ``Scenario(vehicle=...)``
+    name: ClassVar[str] = ""
+    #: state rows after sigma, in order (names of :mod:`coordpf_env.core` rows)
+    extra_rows: ClassVar[tuple[str, ...]] = ()
+    #: optional observation fields the model's controller needs (S9)
+    obs_fields: ClassVar[tuple[str, ...]] = ()
+
+    def input_bounds(self) -> tuple[float, float]:  # pragma: no cover - abstract
+        """Physical magnitude of the two normalised action components."""
+        raise NotImplementedError
+
+    def top_speed(self) -> float:
+        """Steady forward speed at full forward input (inf for the kinematic model) [m/s]."""
+        return math.inf
+
+
+@dataclass(frozen=True)
+class Kinematic(VehicleModel):
+    """SPEC S1: commands are acceleration and yaw rate, bounded by ``Scenario.limits``."""
+
+    name: ClassVar[str] = "kinematic"
+
+    def input_bounds(self) -> tuple[float, float]:
+        raise NotImplementedError("the kinematic model scales by Scenario.limits (a_max, r_max)")
+
+
+@dataclass(frozen=True)
+class DynamicUnicycle(VehicleModel):
+    """Paper eq. 2 with linear damping (SPEC S9): a wheeled robot driven by force and torque.
+
+    ``v' = (F - d_v v) / m``, ``r' = (N - d_r r) / I``, |F| <= force_max, |N| <= torque_max.
+    The paper gives no numbers; the defaults are a small wheeled robot of our choosing
+    (10 kg, 0.5 kg m^2), with top speed force_max / d_v = 10 m/s and peak acceleration
+    2 m/s^2, peak yaw acceleration 10 rad/s^2.
+
+    Args:
+        mass: m [kg]; inertia: I about the vertical axis [kg m^2]; d_v: linear speed
+            damping [kg/s]; d_r: linear yaw damping [kg m^2/s] (> 0 each, <= 1e6);
+            force_max [N], torque_max [N m]: input bounds (> 0, <= 1e6).
+    """
+
+    name: ClassVar[str] = "dynamic_unicycle"
+    extra_rows: ClassVar[tuple[str, ...]] = ("r",)
+    obs_fields: ClassVar[tuple[str, ...]] = ("r",)
+
+    mass: float = field(default=10.0, metadata=_positive("kg"))
+    inertia: float = field(default=0.5, metadata=_positive("kg m^2"))
+    d_v: float = field(default=2.0, metadata=_positive("kg/s"))
+    d_r: float = field(default=0.5, metadata=_positive("kg m^2/s"))
+    force_max: float = field(default=20.0, metadata=_positive("N"))
+    torque_max: float = field(default=5.0, metadata=_positive("N m"))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    def input_bounds(self) -> tuple[float, float]:
+        return self.force_max, self.torque_max
+
+    def top_speed(self) -> float:
+        return self.force_max / self.d_v
+
+    def rates(self, v: FloatArray, r: FloatArray, force: FloatArray, torque: FloatArray
+              ) -> tuple[FloatArray, FloatArray]:
+        """S9 / paper eq. 2: (v', r') under force F [N] and torque N [N m]."""
+        return (force - self.d_v * v) / self.mass, (torque - self.d_r * r) / self.inertia
+
+
+@dataclass(frozen=True)
+class AUV3DOF(VehicleModel):
+    """Underactuated 3-DOF AUV in the standard manoeuvring form (SPEC S9; module docstring).
+
+    Defaults: REMUS 100 from Prestero (2001), "Verification of a six-degree of freedom
+    simulation model for the REMUS autonomous underwater vehicle", MIT/WHOI MSc thesis,
+    tables of rigid-body and hydrodynamic coefficients (also tabulated in Fossen 2021,
+    *Handbook of Marine Craft Hydrodynamics and Motion Control*, 2nd ed.):
+
+    ========  =============================  ==============================================
+    field     value                          source
+    ========  =============================  ==============================================
+    mass      30.48 kg                       Prestero: W = 299 N
+    inertia   3.45 kg m^2                    Prestero: I_zz
+    x_udot    -0.93 kg                       Prestero: X_udot
+    y_vdot    -35.5 kg                       Prestero: Y_vdot
+    n_rdot    -4.88 kg m^2/rad               Prestero: N_rdot
+    d_u1      0 kg/s                         Prestero has no linear surge drag
+    d_u2      1.62 kg/m                      Prestero: -X_u|u|
+    d_v1      42.9 kg/s                      -Y_uv u0 = 28.6 kg/m * 1.5 m/s (lift, at u0)
+    d_v2      1310 kg/m                      Prestero: -Y_v|v|
+    d_r1      3.0 kg m^2/s                   -N_ur u0 = 2.0 kg m/rad * 1.5 m/s (at u0)
+    d_r2      94.0 kg m^2/rad^2              Prestero: -N_r|r|
+    ========  =============================  ==============================================
+
+    Simplifications (stated, not hidden): the horizontal plane only; off-diagonal added
+    mass (Y_rdot = N_vdot = 1.93) and the cross-flow terms Y_r|r|, N_v|v|, Y_ur, and
+    the lift part of N_uv are dropped; the speed-dependent lift terms Y_uv u v and
+    N_ur u r enter as linear damping at the cruise speed u0 = 1.5 m/s; the Munk moment
+    keeps its full added-mass coefficient (m_u - m_v) = X_udot - Y_vdot (Prestero
+    lumps it into N_uv with the fin lift, so this vehicle is less directionally stable
+    than REMUS). REMUS steers with fins; as in the paper's fig. 1(b) we give it two
+    stern thrusters instead, used in common mode (surge force) and differential mode
+    (yaw torque), with independent bounds: force_max = 10 N (top speed
+    sqrt(10 / 1.62) = 2.48 m/s, REMUS 100's 2.5 m/s) and torque_max = 3 N m (about
+    the rudder's moment at cruise, |N_uu_delta_r| u0^2 delta = 6.15 * 1.5^2 * 0.22 rad).
+    Prestero's propeller thrust X_prop = 3.86 N balances the axial drag at
+    u = sqrt(3.86 / 1.62) = 1.54 m/s, its cruise (tests/test_vehicles.py).
+
+    Args:
+        mass [kg], inertia [kg m^2]: > 0. x_udot [kg], y_vdot [kg], n_rdot [kg m^2]:
+            added-mass derivatives, <= 0. d_u1, d_v1 [kg/s], d_r1 [kg m^2/s] linear and
+            d_u2, d_v2 [kg/m], d_r2 [kg m^2] quadratic damping, >= 0, with d_k1 + d_k2 > 0
+            in every axis. force_max [N], torque_max [N m]: input bounds, > 0.
+    """
+
+    name: ClassVar[str] = "auv3dof"
+    extra_rows: ClassVar[tuple[str, ...]] = ("r", "sway")
+    obs_fields: ClassVar[tuple[str, ...]] = ("r", "sway", "beta")
+
+    mass: float = field(default=30.48, metadata=_positive("kg"))
+    inertia: float = field(default=3.45, metadata=_positive("kg m^2"))
+    x_udot: float = field(default=-0.93, metadata=_added_mass("kg"))
+    y_vdot: float = field(default=-35.5, metadata=_added_mass("kg"))
+    n_rdot: float = field(default=-4.88, metadata=_added_mass("kg m^2"))
+    d_u1: float = field(default=0.0, metadata=_nonneg("kg/s"))
+    d_u2: float = field(default=1.62, metadata=_nonneg("kg/m"))
+    d_v1: float = field(default=42.9, metadata=_nonneg("kg/s"))
+    d_v2: float = field(default=1310.0, metadata=_nonneg("kg/m"))
+    d_r1: float = field(default=3.0, metadata=_nonneg("kg m^2/s"))
+    d_r2: float = field(default=94.0, metadata=_nonneg("kg m^2"))
+    force_max: float = field(default=10.0, metadata=_positive("N"))
+    torque_max: float = field(default=3.0, metadata=_positive("N m"))
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+        for axis in ("u", "v", "r"):
+            lin, quad = getattr(self, f"d_{axis}1"), getattr(self, f"d_{axis}2")
+            if lin + quad <= 0.0:
+                raise V.fail(f"AUV3DOF.d_{axis}1", lin,
+                             f"d_{axis}1 + d_{axis}2 must be > 0 (an undamped axis has no "
+                             f"steady state); d_{axis}2 = {quad}")
+
+    @property
+    def m_u(self) -> float:
+        """Surge mass m - X_udot [kg]."""
+        return self.mass - self.x_udot
+
+    @property
+    def m_v(self) -> float:
+        """Sway mass m - Y_vdot [kg]."""
+        return self.mass - self.y_vdot
+
+    @property
+    def m_r(self) -> float:
+        """Yaw inertia I_z - N_rdot [kg m^2]."""
+        return self.inertia - self.n_rdot
+
+    def input_bounds(self) -> tuple[float, float]:
+        return self.force_max, self.torque_max
+
+    def top_speed(self) -> float:
+        """Straight-line steady surge speed at F = force_max: d_u(u) = F solved for u."""
+        return _steady(self.d_u1, self.d_u2, self.force_max)
+
+    def damping(self, u: FloatArray, v: FloatArray, r: FloatArray
+                ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(d_u(u), d_v(v), d_r(r)): linear plus quadratic damping [N, N, N m]."""
+        return (self.d_u1 * u + self.d_u2 * np.abs(u) * u,
+                self.d_v1 * v + self.d_v2 * np.abs(v) * v,
+                self.d_r1 * r + self.d_r2 * np.abs(r) * r)
+
+    def sway_rate(self, u: FloatArray, v: FloatArray, r: FloatArray) -> FloatArray:
+        """v' from the unactuated sway equation: -(m_u u r + d_v(v)) / m_v [m/s^2]."""
+        return -(self.m_u * u * r + self.d_v1 * v + self.d_v2 * np.abs(v) * v) / self.m_v
+
+    def rates(self, u: FloatArray, v: FloatArray, r: FloatArray, force: FloatArray,
+              torque: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """S9: (u', v', r') under surge force F [N] and yaw torque Gamma [N m]."""
+        d_u, _, d_r = self.damping(u, v, r)
+        u_dot = (force + self.m_v * v * r - d_u) / self.m_u
+        r_dot = (torque + (self.m_u - self.m_v) * u * v - d_r) / self.m_r
+        return u_dot, self.sway_rate(u, v, r), r_dot
+
+
+def _steady(lin: float, quad: float, force: float) -> float:
+    """Positive root of quad x^2 + lin x = force."""
+    if quad == 0.0:
+        return force / lin
+    return (-lin + math.sqrt(lin * lin + 4.0 * quad * force)) / (2.0 * quad)
+
+
+_MODELS: dict[str, type[VehicleModel]] = {
+    m.name: m for m in (Kinematic, DynamicUnicycle, AUV3DOF)}
+#: Names accepted by ``Scenario(vehicle=...)`` (each model with its default parameters).
+VEHICLE_NAMES: tuple[str, ...] = tuple(_MODELS)
+#: Spec of ``Scenario.vehicle``: a model instance or one of the names.
+VEHICLE_SPEC = V.AnyOf((V.Instance((Kinematic, DynamicUnicycle, AUV3DOF)),
+                        V.Choice(VEHICLE_NAMES)))
+
+
+def as_vehicle(value: VehicleModel | str) -> VehicleModel:
+    """A model instance from an instance or a name (default parameters)."""
+    if isinstance(value, VehicleModel):
+        return value
+    return _MODELS[value]()
