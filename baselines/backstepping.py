@@ -32,7 +32,6 @@ law's gain, for s_dot along the difference).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -125,7 +124,8 @@ class BacksteppingController:
     def reference(self, z: LoopState) -> Reference:
         """a_c, u'_c, v', beta' and r_c at loop state ``z``."""
         g = self.gains.s5
-        v_t = np.hypot(z.u, z.sway)
+        auv = isinstance(self.model, AUV3DOF)
+        v_t = np.hypot(z.u, z.sway) if auv else z.u  # the unicycle's speed keeps its sign
         s_dot = target_speed(z.s_e, v_t, np.cos(z.psi_e), self.k1)
         zero = np.zeros_like(v_t)
         o = Obs(z.s_e, z.y_e, z.psi_e, zero, v_t, z.kappa, z.dkappa, s_dot, z.v_d, z.v_d_dot)
@@ -220,5 +220,3 @@ class NaiveYawRateController(BacksteppingController):
         return m.mass * a + m.d_v * z.u, m.inertia * r_dot + m.d_r * z.r, r_dot
 
 
-def _finite_gain(x: float) -> bool:  # pragma: no cover - helper for messages
-    return math.isfinite(x)

@@ -33,15 +33,6 @@ from coordpf_env.paths import (
     racetrack,
 )
 from coordpf_env.speed import SineSpeed, SpeedProfile, as_profile
-from coordpf_env.vehicles import (
-    AUV3DOF,
-    VEHICLE_NAMES,
-    VEHICLE_SPEC,
-    DynamicUnicycle,
-    Kinematic,
-    VehicleModel,
-    as_vehicle,
-)
 from coordpf_env.validate import (
     AnyOf,
     Instance,
@@ -54,6 +45,15 @@ from coordpf_env.validate import (
     Vector,
     spec,
     validate_fields,
+)
+from coordpf_env.vehicles import (
+    AUV3DOF,
+    VEHICLE_NAMES,
+    VEHICLE_SPEC,
+    DynamicUnicycle,
+    Kinematic,
+    VehicleModel,
+    as_vehicle,
 )
 
 Range = tuple[float, float]
@@ -417,6 +417,7 @@ def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:
 
 
 __all__ = [
-    "AUV3DOF", "Composite", "DynamicUnicycle", "FixedStart", "Kinematic", "VEHICLE_NAMES", "RandomStart", "RewardWeights", "SCENARIOS", "Scenario",
+    "AUV3DOF", "Composite", "DynamicUnicycle", "FixedStart", "Kinematic", "VEHICLE_NAMES",
+    "RandomStart", "RewardWeights", "SCENARIOS", "Scenario",
     "VehicleLimits", "config_hash", "get_scenario", "scenario_dict",
 ]
