@@ -52,9 +52,15 @@ SURGE_FLOOR = 1e-3
 
 @dataclass(frozen=True)
 class BacksteppingGains:
-    """The S5 gains plus the yaw-rate error gain k_r [1/s] in (0, 1e3] (SPEC S9)."""
+    """The S5 gains plus the yaw-rate error gain k_r [1/s] in (0, 1e3] (SPEC S9).
 
-    s5: LyapunovGains = field(default_factory=LyapunovGains,
+    The default S5 gains take gamma = 0.1 (SPEC S5: it tames the yaw rate): with the
+    paper's gamma = 1 the large early yaw demand saturates the AUV's torque, and the
+    finless hull's Munk moment then holds the follower of ``paper_auv`` in a limit cycle
+    (formation error ~1 m at 120 s; 0.0000001 m with gamma = 0.1).
+    """
+
+    s5: LyapunovGains = field(default_factory=lambda: LyapunovGains(gamma=0.1),
                               metadata=spec(Instance((LyapunovGains,))))
     k_r: float = field(default=2.0, metadata=spec(Number(0.0, GAIN_MAX, lo_open=True,
                                                          unit="1/s")))

@@ -25,6 +25,7 @@ from coordpf_env.frenet import approach_angle, approach_angle_rate, error_rates,
 from coordpf_env.observation import Obs, unpack
 from coordpf_env.scenario import Scenario, VehicleLimits, get_scenario
 from coordpf_env.validate import GAIN_MAX, Number, spec, validate_fields
+from coordpf_env.vehicles import Kinematic
 
 _GAIN = Number(0.0, GAIN_MAX, lo_open=True)
 
@@ -89,10 +90,18 @@ class LyapunovController:
         return np.clip(act, -1.0, 1.0).astype(np.float32), state
 
 
-def lyapunov_policy(env_or_scenario: Any) -> LyapunovController:
-    """The reference controller (default gains) for an env view, a Scenario or a preset name."""
+def lyapunov_policy(env_or_scenario: Any) -> Any:
+    """The reference controller (default gains) for an env view, a Scenario or a preset name.
+
+    The S5 law for a kinematic fleet; for a dynamic vehicle model (SPEC S9) the
+    backstepping controller of :mod:`baselines.backstepping` built on it.
+    """
     sc = getattr(env_or_scenario, "scenario", env_or_scenario)
     if not isinstance(sc, str | Scenario):
         raise ValueError(f"lyapunov_policy needs an env, a Scenario or a preset name, "
                          f"got {env_or_scenario!r}")
-    return LyapunovController(limits=get_scenario(sc).limits)
+    scenario = get_scenario(sc)
+    if not isinstance(scenario.vehicle, Kinematic):
+        from baselines.backstepping import BacksteppingController  # it builds on this module
+        return BacksteppingController(scenario)
+    return LyapunovController(limits=scenario.limits)

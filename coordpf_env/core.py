@@ -27,20 +27,24 @@ import numpy as np
 
 from coordpf_env.coordination import coordination_error, desired_speed, desired_speed_rate
 from coordpf_env.frenet import frenet_errors, target_speed
-from coordpf_env.observation import MINIMAL_DIM, OBS_DIM, OBS_NAMES, Obs, pack
+from coordpf_env.observation import MINIMAL_NAMES, OBS_NAMES, Obs, observation_extras, pack
 from coordpf_env.offset import OffsetPath, min_stretch, offset_point, offset_sample
 from coordpf_env.paths import FloatArray
 from coordpf_env.scenario import FixedStart, RandomStart, Scenario
 from coordpf_env.validate import WORLDS_MAX, Integer, check
+from coordpf_env.vehicles import AUV3DOF, DynamicUnicycle, Kinematic
 
 X, Y, PSI, V, SIGMA = range(5)  # rows of FleetState.q
+R, SWAY = 5, 6  # rows the dynamic models add (S9): yaw rate (both), sway speed (AUV)
+_ROW = {"r": R, "sway": SWAY}
 #: Observation bound on |delta_s| for open paths [m] (closed paths: half a lap).
 DELTA_S_BOUND_OPEN = 100.0
 
 
 @dataclass
 class FleetState:
-    """Simulator state. ``q`` has shape (5, W, N): rows x, y, psi, v, sigma."""
+    """Simulator state. ``q`` has shape (5 + E, W, N): rows x, y, psi, v, sigma, then the
+    E rows of the vehicle model (S9: r; r, sway for the AUV); v is the surge speed."""
 
     q: FloatArray
     t: FloatArray  # (W,) time [s]
@@ -87,6 +91,18 @@ class FleetCore:
         self.lap = (np.array([p.length for p in self.offset_paths]) if self.path.closed else None)
         lim = scenario.limits
         self.a_max, self.r_max, self.v_max = lim.a_max, lim.r_max, lim.v_max
+        #: the vehicle model (S9); the kinematic one keeps the S1 code path untouched
+        self.vehicle = scenario.vehicle
+        self.kinematic = isinstance(self.vehicle, Kinematic)
+        self.rows = 5 + len(self.vehicle.extra_rows)
+        #: physical magnitude of the two normalised action components
+        self.input_max = ((self.a_max, self.r_max) if self.kinematic
+                          else self.vehicle.input_bounds())
+        #: optional observation fields appended after the base layout (S9: r, sway, beta)
+        self.extras = observation_extras(scenario)
+        self.obs_names: tuple[str, ...] = (*OBS_NAMES, *self.extras)
+        self.minimal_names: tuple[str, ...] = (*MINIMAL_NAMES, *self.extras)
+        self.minimal_index = np.array([self.obs_names.index(n) for n in self.minimal_names])
         low, high = self._observation_bounds()
         #: float32-exact observation bounds (OBS_DIM,)
         self.obs_low: FloatArray = low.astype(np.float32).astype(np.float64)
@@ -104,7 +120,7 @@ class FleetCore:
         w = self.num_worlds if num_worlds is None else num_worlds
         n = self.n
         st = self.scenario.start
-        q = np.empty((5, w, n))
+        q = np.zeros((self.rows, w, n))  # dynamic models start with r = sway = 0
         if isinstance(st, FixedStart):
             assert self._fixed_sigma is not None
             q[X] = np.array(st.positions)[:, 0]
@@ -174,7 +190,12 @@ class FleetCore:
         return (np.clip(accel, -self.a_max, self.a_max), np.clip(yaw_rate, -self.r_max, self.r_max))
 
     def step(self, state: FleetState, accel: FloatArray, yaw_rate: FloatArray) -> FleetState:
-        """Advance every world by one control period (RK4, command held). Returns a new state."""
+        """Advance every world by one control period (RK4, command held). Returns a new state.
+
+        For a dynamic model (S9) ``accel``, ``yaw_rate`` are its force and torque.
+        """
+        if not self.kinematic:
+            return self._step_dynamic(state, accel, yaw_rate)
         a, r = self.clip_command(accel, yaw_rate)
         a = np.broadcast_to(a, state.q.shape[1:])
         r = np.broadcast_to(r, state.q.shape[1:])
@@ -204,12 +225,77 @@ class FleetCore:
             np.clip(q[V], 0.0, self.v_max, out=q[V])
         return FleetState(q, state.t + self.scenario.dt, state.steps + 1)
 
+    # ------------------------------------------------------------------ dynamic models (S9)
+    def flow_frame(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray,
+                                                 FloatArray, FloatArray]:
+        """S9 / paper eq. 5: (ground-relative velocity x', y'; course cos psi_W, sin psi_W;
+        total speed v_t) of a dynamic model's state rows ``q``. The velocity is relative
+        to the water: a current (S8a) adds to it. The unicycle's course is its heading
+        and v_t = v (signed); at v_t = 0 the AUV's course is its heading."""
+        psi, u = q[PSI], q[V]
+        cpsi, spsi = np.cos(psi), np.sin(psi)
+        if not isinstance(self.vehicle, AUV3DOF):
+            return u * cpsi, u * spsi, cpsi, spsi, u
+        sway = q[SWAY]
+        vx, vy = u * cpsi - sway * spsi, u * spsi + sway * cpsi  # R(psi) [u, v] (eq. 3)
+        v_t = np.hypot(u, sway)
+        moving = v_t > 0.0
+        safe = np.where(moving, v_t, 1.0)
+        return (vx, vy, np.where(moving, vx / safe, cpsi), np.where(moving, vy / safe, spsi),
+                v_t)
+
+    def _derivative_dynamic(self, q: FloatArray, force: FloatArray, torque: FloatArray
+                            ) -> FloatArray:
+        """dq/dt of a dynamic model (S9) under held force and torque: eq. 3 kinematics,
+        the model's own rates (:mod:`coordpf_env.vehicles`), and the S2 target law on the
+        flow-frame errors (course psi_W, total speed v_t)."""
+        x, y, sigma = q[X], q[Y], q[SIGMA]
+        vx, vy, cw, sw, v_t = self.flow_frame(q)
+        p = self.path.pose(sigma)
+        px, py = offset_point(p.x, p.y, p.cos_theta, p.sin_theta, self.d)
+        s_e, _, cos_pe, _ = frenet_errors(x, y, cw, sw, px, py, p.cos_theta, p.sin_theta)
+        out = np.empty_like(q)
+        out[X], out[Y], out[PSI] = vx, vy, q[R]
+        model = self.vehicle
+        if isinstance(model, AUV3DOF):
+            out[V], out[SWAY], out[R] = model.rates(q[V], q[SWAY], q[R], force, torque)
+        else:
+            assert isinstance(model, DynamicUnicycle)
+            out[V], out[R] = model.rates(q[V], q[R], force, torque)
+        out[SIGMA] = target_speed(s_e, v_t, cos_pe, self.scenario.k1) / (1.0 - self.d * p.kappa)
+        return out
+
+    def _step_dynamic(self, state: FleetState, force: FloatArray, torque: FloatArray
+                      ) -> FleetState:
+        """One control period of a dynamic model: classic RK4, inputs clipped and held."""
+        f_max, n_max = self.input_max
+        f = np.broadcast_to(np.clip(force, -f_max, f_max), state.q.shape[1:])
+        n = np.broadcast_to(np.clip(torque, -n_max, n_max), state.q.shape[1:])
+        h = self.scenario.dt / self.scenario.substeps
+        q = state.q.copy()
+        for _ in range(self.scenario.substeps):
+            k1 = self._derivative_dynamic(q, f, n)
+            k2 = self._derivative_dynamic(q + 0.5 * h * k1, f, n)
+            k3 = self._derivative_dynamic(q + 0.5 * h * k2, f, n)
+            k4 = self._derivative_dynamic(q + h * k3, f, n)
+            q += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        return FleetState(q, state.t + self.scenario.dt, state.steps + 1)
+
     # ------------------------------------------------------------------ observation
     def frame(self, state: FleetState) -> Frame:
-        """Errors (S2), coordination (S4) and reference speeds at the current state."""
-        x, y, psi, v, sigma = state.q
+        """Errors (S2), coordination (S4) and reference speeds at the current state.
+
+        A dynamic model's errors are those of its flow frame (S9: course psi_W = psi +
+        beta and total speed v_t in place of psi and v), and its observation carries
+        the model's fields (r; sway and beta for the AUV).
+        """
+        x, y, psi, v, sigma = state.q[:5]
         tgt = self.targets(sigma)
-        s_e, y_e, cos_pe, sin_pe = frenet_errors(x, y, np.cos(psi), np.sin(psi), tgt.x, tgt.y,
+        if self.kinematic:
+            cpsi, spsi = np.cos(psi), np.sin(psi)
+        else:
+            _, _, cpsi, spsi, v = self.flow_frame(state.q)
+        s_e, y_e, cos_pe, sin_pe = frenet_errors(x, y, cpsi, spsi, tgt.x, tgt.y,
                                                  tgt.cos_theta, tgt.sin_theta)
         psi_e = np.arctan2(sin_pe, cos_pe)
         s_dot = target_speed(s_e, v, cos_pe, self.scenario.k1)
@@ -224,6 +310,11 @@ class FleetCore:
         v_d_dot = desired_speed_rate(self.d, slot_base.dkappa, slot.stretch, v1, v1_dot,
                                      sc.k_v, delta_s, s_dot, self.follower)
         obs = Obs(s_e, y_e, psi_e, delta_s, v.copy(), tgt.kappa, tgt.dkappa, s_dot, v_d, v_d_dot)
+        if not self.kinematic:
+            extra = {name: state.q[_ROW[name]].copy() for name in self.vehicle.extra_rows}
+            if isinstance(self.vehicle, AUV3DOF):
+                extra["beta"] = np.arctan2(state.q[SWAY], state.q[V])
+            obs = obs._replace(**extra)
         return Frame(obs, tgt.x, tgt.y, tgt.theta, slot.x, slot.y)
 
     def formation_error(self, state: FleetState, frame: Frame) -> FloatArray:
@@ -282,6 +373,10 @@ class FleetCore:
         low = -high
         low[OBS_NAMES.index("v")] = 0.0
         low[OBS_NAMES.index("v_d")] = 0.0
+        extra = {"r": 2.0 * self.r_max, "sway": self.v_max, "beta": np.pi}  # S9 fields
+        if self.extras:
+            e_high = np.array([extra[n] for n in self.extras])
+            low, high = np.concatenate([low, -e_high]), np.concatenate([high, e_high])
         return low, high
 
     def position_bounds(self) -> tuple[FloatArray, FloatArray]:
@@ -353,19 +448,26 @@ class FleetCore:
     def observe(self, frame: Frame, minimal: bool = False) -> np.ndarray:
         """The agents' observation (W, N, D) float32, clipped to :attr:`obs_low`/:attr:`obs_high`.
 
-        ``minimal`` keeps only (s_e, y_e, psi_e, delta_s) (D = 4); default D = OBS_DIM.
+        ``minimal`` keeps only (s_e, y_e, psi_e, delta_s) (D = 4); default: the full
+        layout (D = 10); either followed by the scenario's optional fields (S9).
         """
-        dim = MINIMAL_DIM if minimal else OBS_DIM
-        arr = pack(frame.obs, dim)
-        np.clip(arr, self.obs_low[:dim], self.obs_high[:dim], out=arr)
+        names = self.minimal_names if minimal else self.obs_names
+        idx = self.minimal_index if minimal else slice(None)
+        arr = pack(frame.obs, names)
+        np.clip(arr, self.obs_low[idx], self.obs_high[idx], out=arr)
         return arr.astype(np.float32)
 
     # ------------------------------------------------------------------ actions
     def scale_action(self, action: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Normalised action (..., 2) in [-1, 1] -> physical (a [m/s^2], r [rad/s])."""
+        """Normalised action (..., 2) in [-1, 1] -> physical (a [m/s^2], r [rad/s]); a
+        dynamic model's (force [N], torque [N m]) (S9)."""
+        if not self.kinematic:
+            return action[..., 0] * self.input_max[0], action[..., 1] * self.input_max[1]
         return action[..., 0] * self.a_max, action[..., 1] * self.r_max
 
     def normalise_command(self, accel: FloatArray, yaw_rate: FloatArray) -> FloatArray:
-        """Physical (a, r) -> normalised action (..., 2), clipped to [-1, 1]."""
-        return np.clip(np.stack([np.asarray(accel) / self.a_max,
-                                 np.asarray(yaw_rate) / self.r_max], axis=-1), -1.0, 1.0)
+        """Physical (a, r) (or a dynamic model's force, torque) -> normalised action (..., 2),
+        clipped to [-1, 1]."""
+        a_max, r_max = self.input_max
+        return np.clip(np.stack([np.asarray(accel) / a_max,
+                                 np.asarray(yaw_rate) / r_max], axis=-1), -1.0, 1.0)

@@ -79,7 +79,8 @@ def observation_table(scenario: str | Scenario = "paper", minimal_obs: bool = Fa
     """
     task = FleetTask(get_scenario(scenario), 1, minimal_obs)
     rows = ["| index | name | unit | range | meaning |", "|---|---|---|---|---|"]
-    for i, f in enumerate(OBS_FIELDS[: task.obs_dim]):
+    fields = {f.name: f for f in OBS_FIELDS}
+    for i, f in enumerate(fields[name] for name in task.obs_names):
         rows.append(f"| {i} | `{f.name}` | {f.unit} | [{task.obs_low[i]:.4g}, "
                     f"{task.obs_high[i]:.4g}] | {f.meaning} |")
     return "\n".join(rows)

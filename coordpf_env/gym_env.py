@@ -32,7 +32,6 @@ from gymnasium import spaces
 from coordpf_env.core import FleetState, Frame
 from coordpf_env.env import WorldView, agent_ids, check_flag, resolve_scenario
 from coordpf_env.infos import add_detail, reward_infos
-from coordpf_env.observation import MINIMAL_DIM
 from coordpf_env.policy import Policy
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
 from coordpf_env.scenario import Scenario
@@ -208,13 +207,15 @@ class SingleVehicleEnv(_TaskView):
                     info_detail=info_detail)
         self.vehicle, self.others = learned_vehicle_and_others(self.scenario, vehicle, others)
         self.agent_id = agent_ids(self.task.n_vehicles)[self.vehicle]
-        self.obs_dim = MINIMAL_DIM if self.minimal_obs else self.task.obs_dim
-        self.observation_space = spaces.Box(self.task.obs_low[: self.obs_dim],
-                                            self.task.obs_high[: self.obs_dim], dtype=np.float32)
+        # the learned vehicle's layout (the task observes the full one, for the others)
+        self._index = self.task.core.minimal_index if self.minimal_obs else slice(None)
+        self.observation_space = spaces.Box(self.task.obs_low[self._index],
+                                            self.task.obs_high[self._index], dtype=np.float32)
+        self.obs_dim = int(self.observation_space.shape[0])
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
 
     def _own(self, obs: np.ndarray) -> np.ndarray:
-        return obs[0, self.vehicle, : self.obs_dim].copy()
+        return obs[0, self.vehicle][self._index].copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:

@@ -30,6 +30,7 @@ from coordpf_env.paths import (
     Path,
     Sinusoid,
     WaypointSpline,
+    clothoid_transitions,
     racetrack,
 )
 from coordpf_env.speed import SineSpeed, SpeedProfile, as_profile
@@ -392,8 +393,48 @@ def _waypoints() -> Scenario:
                     horizon=100.0)
 
 
+def _paper_dynamic() -> Scenario:
+    """SPEC S6 on the dynamic unicycle (S9, default parameters): force and torque inputs."""
+    return dataclasses.replace(_paper(), name="paper_dynamic", vehicle=DynamicUnicycle())
+
+
+def _paper_auv() -> Scenario:
+    """SPEC S6 on REMUS 100-like AUVs (S9, :class:`AUV3DOF` defaults): the paper's future
+    work. Its speeds (1 and 1.14 m/s, references up to 1.64 m/s) sit below REMUS's
+    1.5 m/s cruise and 2.48 m/s top speed."""
+    return dataclasses.replace(_paper(), name="paper_auv", vehicle=AUV3DOF())
+
+
+def pipeline_path(leg: float = 120.0, radius: float = 25.0, legs: int = 4,
+                  transition: float = 15.0) -> Composite:
+    """Lawn-mower survey track: ``legs`` parallel legs of ``leg`` m along +x, joined by
+    alternating left/right half turns of ``radius`` m (track spacing 2 radius), each
+    straight/arc join a clothoid of ``transition`` m (G2, SPEC S3)."""
+    g1: list[tuple[object, ...]] = []
+    for k in range(legs):
+        g1.append(("line", leg))
+        if k < legs - 1:
+            g1.append(("arc", radius, math.pi if k % 2 == 0 else -math.pi))
+    return Composite(segments=clothoid_transitions(tuple(g1), transition, closed=False),
+                     start=(0.0, 0.0), heading=0.0, closed=False)
+
+
+def _auv_pipeline() -> Scenario:
+    """Three AUVs survey a pipeline on parallel tracks 6 m apart (the pipeline under the
+    leader), over a G2 lawn-mower pattern of four 120 m legs and 25 m half turns: the
+    paper's motivating application (section I) on its future-work vehicle. The wings swap
+    between inside (radius 19 m) and outside (31 m) at every turn; v_1^d = 1.2 m/s."""
+    return Scenario(
+        name="auv_pipeline", path=pipeline_path(), offsets=(0.0, 6.0, -6.0),
+        limits=VehicleLimits(v_max=2.4), k1=1.0, v1_d=1.2, k_v=0.3,
+        start=FixedStart(positions=((-5.0, -4.0), (-8.0, 2.0), (-3.0, -11.0)),
+                         headings=(0.3, -0.2, 0.0), speeds=(0.5, 0.5, 0.5)),
+        dt=0.1, horizon=450.0, corridor=30.0, vehicle=AUV3DOF())
+
+
 _PRESETS = {f().name: f() for f in (_paper, _line, _circle, _sine, _figure_eight, _racetrack,
-                                     _fleet5, _waypoints, _varying_speed)}
+                                     _fleet5, _waypoints, _varying_speed, _paper_dynamic,
+                                     _paper_auv, _auv_pipeline)}
 #: Named scenario presets (read-only mapping name -> Scenario).
 SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_PRESETS)
 

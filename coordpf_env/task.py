@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from coordpf_env.core import FleetCore, FleetState, Frame
-from coordpf_env.observation import MINIMAL_DIM, OBS_DIM
 from coordpf_env.paths import FloatArray
 from coordpf_env.reward import max_penalty, reward_terms, total_reward
 from coordpf_env.scenario import Scenario
@@ -95,9 +94,12 @@ class FleetTask:
         self.core = FleetCore(scenario, num_worlds)
         self.scenario = scenario
         self.minimal_obs = bool(minimal_obs)
-        self.obs_dim = MINIMAL_DIM if self.minimal_obs else OBS_DIM
-        self.obs_low = self.core.obs_low[: self.obs_dim].astype(np.float32)
-        self.obs_high = self.core.obs_high[: self.obs_dim].astype(np.float32)
+        #: the observation layout (base fields, then the scenario's optional ones)
+        self.obs_names = self.core.minimal_names if self.minimal_obs else self.core.obs_names
+        self.obs_dim = len(self.obs_names)
+        index = self.core.minimal_index if self.minimal_obs else slice(None)
+        self.obs_low = self.core.obs_low[index].astype(np.float32)
+        self.obs_high = self.core.obs_high[index].astype(np.float32)
 
     @property
     def num_worlds(self) -> int:

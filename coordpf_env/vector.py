@@ -47,7 +47,6 @@ from coordpf_env.core import FleetState
 from coordpf_env.env import agent_ids, check_flag, resolve_scenario
 from coordpf_env.gym_env import learned_vehicle_and_others
 from coordpf_env.infos import DETAIL_KEY, nested_terms, reward_infos
-from coordpf_env.observation import MINIMAL_DIM
 from coordpf_env.policy import Policy
 from coordpf_env.scenario import Scenario
 from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
@@ -84,7 +83,7 @@ class WorldBatch:
 
     def initial(self, worlds: np.ndarray) -> FleetState:
         """Fresh initial states of ``worlds`` (indices), each drawn from its own generator."""
-        q = np.empty((5, len(worlds), self.n_vehicles))
+        q = np.empty((self.core.rows, len(worlds), self.n_vehicles))
         for j, k in enumerate(worlds):  # loop over restarted worlds only, not vehicles
             q[:, j] = self.core.initial_state(self.rngs[k], 1).q[:, 0]
         n = len(worlds)
@@ -346,10 +345,12 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
                     info_detail)
         self.vehicle, self.others = learned_vehicle_and_others(self.scenario, vehicle, others)
         self.agent_id = self.agent_ids[self.vehicle]
-        self.obs_dim = MINIMAL_DIM if self.minimal_obs else self.task.obs_dim
-        self.single_observation_space = spaces.Box(self.task.obs_low[: self.obs_dim],
-                                                   self.task.obs_high[: self.obs_dim],
+        # the learned vehicle's layout (the task observes the full one, for the others)
+        self._index = self.task.core.minimal_index if self.minimal_obs else slice(None)
+        self.single_observation_space = spaces.Box(self.task.obs_low[self._index],
+                                                   self.task.obs_high[self._index],
                                                    dtype=np.float32)
+        self.obs_dim = int(self.single_observation_space.shape[0])
         self.single_action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
         self._finish_spaces()
 
@@ -365,7 +366,7 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
         return np.where(live[:, None, None], joint, 0.0)
 
     def _view(self, obs: np.ndarray) -> np.ndarray:
-        return obs[:, self.vehicle, : self.obs_dim].copy()
+        return obs[:, self.vehicle][..., self._index].copy()
 
     def _reward(self, res: StepResult) -> np.ndarray:
         return res.reward[:, self.vehicle].copy()
