@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from coordpf_env.frenet import approach_angle, approach_angle_rate, error_rates, sinc_diff
-from coordpf_env.observation import Obs, unpack
+from coordpf_env.observation import OBS_NAMES, Obs, observation_names, unpack
 from coordpf_env.scenario import Scenario, VehicleLimits, get_scenario
 from coordpf_env.validate import GAIN_MAX, Number, spec, validate_fields
 from coordpf_env.vehicles import Kinematic
@@ -69,16 +69,20 @@ class LyapunovController:
         gains: controller gains.
         limits: vehicle limits, used only to normalise commands into the env's
             [-1, 1] action box in :meth:`predict` (the env scales them back).
+        names: the observation layout (``observation_names(scenario)``; the base
+            layout by default); the law reads the base fields by name.
     """
 
     def __init__(self, gains: LyapunovGains | None = None,
-                 limits: VehicleLimits | None = None) -> None:
+                 limits: VehicleLimits | None = None,
+                 names: tuple[str, ...] = OBS_NAMES) -> None:
         self.gains = gains if gains is not None else LyapunovGains()
         self.limits = limits if limits is not None else VehicleLimits()
+        self.names = names
 
     def command(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Physical command (a [m/s^2], r [rad/s]) for observations (..., OBS_DIM)."""
-        o = unpack(observation)
+        """Physical command (a [m/s^2], r [rad/s]) for observations laid out as ``names``."""
+        o = unpack(observation, self.names)
         return s5_accel(o, self.gains), s5_yaw_rate(o, self.gains)
 
     def predict(self, observation: np.ndarray, state: Any = None,
@@ -104,4 +108,4 @@ def lyapunov_policy(env_or_scenario: Any) -> Any:
     if not isinstance(scenario.vehicle, Kinematic):
         from baselines.backstepping import BacksteppingController  # it builds on this module
         return BacksteppingController(scenario)
-    return LyapunovController(limits=scenario.limits)
+    return LyapunovController(limits=scenario.limits, names=observation_names(scenario))

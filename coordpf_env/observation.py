@@ -84,7 +84,7 @@ MINIMAL_NAMES = OBS_NAMES[:MINIMAL_DIM]
 
 def observation_extras(scenario: Scenario) -> tuple[str, ...]:
     """The optional fields a scenario's observation carries, in layout order."""
-    cond = getattr(scenario, "conditions", None)
+    cond = scenario.conditions
     extras = []
     if cond is not None and cond.link is not None and scenario.n_vehicles > 1:
         extras.append("aoi")

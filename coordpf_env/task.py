@@ -129,6 +129,8 @@ class FleetTask:
         act = np.clip(act, -1.0, 1.0)
         accel, yaw_rate = self.core.scale_action(act)
         new = self.core.step(state, accel, yaw_rate)
+        if "applied" in new.aux:  # S8c: the actuator's output is what acted
+            accel, yaw_rate = self.core.scale_action(new.aux["applied"])
         frame = self.core.frame(new)
         terminated = self.core.terminated(new, frame)
         truncated = self.core.truncated(new) & ~terminated

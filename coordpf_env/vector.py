@@ -83,11 +83,8 @@ class WorldBatch:
 
     def initial(self, worlds: np.ndarray) -> FleetState:
         """Fresh initial states of ``worlds`` (indices), each drawn from its own generator."""
-        q = np.empty((self.core.rows, len(worlds), self.n_vehicles))
-        for j, k in enumerate(worlds):  # loop over restarted worlds only, not vehicles
-            q[:, j] = self.core.initial_state(self.rngs[k], 1).q[:, 0]
-        n = len(worlds)
-        return FleetState(q, np.zeros(n), np.zeros(n, dtype=np.int64))
+        # loop over restarted worlds only, not vehicles
+        return FleetState.concatenate([self.core.initial_state(self.rngs[k], 1) for k in worlds])
 
     def reset(self) -> np.ndarray:
         """Start every world: the observation (W, N, D) float32."""
@@ -97,9 +94,7 @@ class WorldBatch:
     def restart(self, state: FleetState, worlds: np.ndarray) -> np.ndarray:
         """Re-draw ``worlds`` of ``state`` in place; their new observation (k, N, D)."""
         fresh = self.initial(worlds)
-        state.q[:, worlds] = fresh.q
-        state.t[worlds] = 0.0
-        state.steps[worlds] = 0
+        state.assign(worlds, fresh)
         return self.task.observe(self.core.frame(fresh))
 
 
