@@ -10,7 +10,7 @@ import pytest
 
 from baselines.backstepping import BacksteppingController, NaiveYawRateController
 from baselines.lyapunov import lyapunov_policy
-from coordpf_env.core import PSI, SIGMA, SWAY, V, X, Y, R
+from coordpf_env.core import PSI, SIGMA, SWAY, R, V, X, Y
 from coordpf_env.scenario import get_scenario
 from coordpf_env.task import FleetTask
 from coordpf_env.vehicles import DynamicUnicycle
@@ -54,7 +54,14 @@ def _v2_independent(sc, q: np.ndarray, gamma: float, k2: float, k_delta: float,
                                                                psi_e - delta))
     r_c = kappa * s_dot + delta_dot - k2 * (psi_e - delta) - gamma * y_e * v * sinc
     z_r = q[:, R] - r_c
-    return 0.5 * (s_e**2 + y_e**2 + (psi_e - delta) ** 2 / gamma + z_r**2)
+    v2 = 0.5 * (s_e**2 + y_e**2 + (psi_e - delta) ** 2 / gamma + z_r**2)
+    # S9: V2' = -k1 s_e^2 + y_e v sin(delta) - (k2/gamma)(psi_e - delta)^2 - k_r z_r^2
+    v2_dot = (-sc.k1 * s_e**2 + y_e * v * np.sin(delta) - k2 / gamma * (psi_e - delta) ** 2
+              - K_R * z_r**2)
+    return v2, v2_dot
+
+
+K_R = 2.0  # the default BacksteppingGains.k_r
 
 
 def test_v2_non_increasing_on_the_dynamic_unicycle() -> None:
@@ -65,15 +72,21 @@ def test_v2_non_increasing_on_the_dynamic_unicycle() -> None:
     ctrl = BacksteppingController(sc)
     g = ctrl.gains.s5
     q, _ = _run(sc, ctrl)
-    v2 = _v2_independent(sc, q, g.gamma, g.k2, g.k_delta, g.theta_a)
+    assert ctrl.gains.k_r == K_R
+    v2, v2_dot = _v2_independent(sc, q, g.gamma, g.k2, g.k_delta, g.theta_a)
     rise = np.diff(v2, axis=0)
     assert v2[0].min() > 1.0  # a real transient
     assert rise.max() < 1e-6 * v2[0].max()
     assert v2[-1].max() < 1e-6 * v2[0].max()
+    # and its rate is the closed form (trapezoid over each step): the cross term cancels
+    rate = rise / sc.dt
+    expected = 0.5 * (v2_dot[1:] + v2_dot[:-1])
+    assert np.abs(rate - expected).max() < 1e-3 * np.abs(expected).max()
 
 
 @pytest.mark.parametrize("name, tol", [("paper_dynamic", 1e-4), ("paper_auv", 1e-4),
-                                       ("auv_pipeline", 1e-3)])
+                                       pytest.param("auv_pipeline", 1e-3,
+                                                    marks=pytest.mark.slow)])
 def test_reference_converges_on_every_dynamics_preset(name: str, tol: float) -> None:
     """lyapunov_policy picks backstepping for a dynamic fleet; the formation error of
     every vehicle ends below ``tol`` [m]; the AUVs' sway and sideslip stay bounded."""
@@ -90,6 +103,7 @@ def test_reference_converges_on_every_dynamics_preset(name: str, tol: float) -> 
         assert np.isfinite(q).all()
 
 
+@pytest.mark.slow
 def test_naive_kinematic_law_is_worse_on_the_auv() -> None:
     """The failure S9 fixes: the kinematic law on the body heading and surge speed, its
     yaw rate tracked by a proportional torque map, keeps metres of formation error on
