@@ -122,7 +122,8 @@ class FleetCore:
         #: the operating conditions' stepping (S8), None in the ideal world
         self.realised = (RealisedConditions(cond, self.n, scenario.dt, self.leader_speed)
                          if cond is not None else None)
-        #: optional observation fields appended after the base layout (S8d: ``aoi``)
+        #: optional observation fields appended after the base layout (S8d: ``aoi``; S9:
+        #: ``r``, ``sway``, ``beta``)
         self.extras = observation_extras(scenario)
         #: the full observation layout: base fields, then the extras
         self.obs_names: tuple[str, ...] = (*OBS_NAMES, *self.extras)
@@ -141,11 +142,6 @@ class FleetCore:
         #: physical magnitude of the two normalised action components
         self.input_max = ((self.a_max, self.r_max) if self.kinematic
                           else self.vehicle.input_bounds())
-        #: optional observation fields appended after the base layout (S9: r, sway, beta)
-        self.extras = observation_extras(scenario)
-        self.obs_names: tuple[str, ...] = (*OBS_NAMES, *self.extras)
-        self.minimal_names: tuple[str, ...] = (*MINIMAL_NAMES, *self.extras)
-        self.minimal_index = np.array([self.obs_names.index(n) for n in self.minimal_names])
         low, high = self._observation_bounds()
         #: float32-exact observation bounds of the full layout (len(obs_names),)
         self.obs_low: FloatArray = low.astype(np.float32).astype(np.float64)
