@@ -17,6 +17,7 @@ from coordpf_env.env import CoordPFParallelEnv
 from coordpf_env.offset import REGULARITY_MARGIN, min_stretch
 from coordpf_env.rollout import rollout
 from coordpf_env.scenario import SCENARIOS, FixedStart, config_hash
+from coordpf_env.vehicles import Kinematic
 
 
 # --------------------------------------------------------------------------- cases
@@ -28,7 +29,8 @@ def full() -> bc.Suite:
 def test_full_suite_covers_the_required_scenarios(full: bc.Suite) -> None:
     by = full.by_scenario()
     assert set(bc.V1_PRESETS) <= set(by)
-    assert set(bc.V1_PRESETS) == {k for k, v in SCENARIOS.items() if v.conditions is None}
+    assert set(bc.V1_PRESETS) == {k for k, v in SCENARIOS.items()
+                                  if v.conditions is None and isinstance(v.vehicle, Kinematic)}
     assert all(len(v) >= 20 for v in by.values())
     assert {2, 3, 5, 8} <= {s.n_vehicles for s in full.scenarios.values()}
     tight = full.scenarios["tight_circle"]

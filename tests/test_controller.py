@@ -21,6 +21,7 @@ from coordpf_env.metrics import (
 from coordpf_env.observation import OBS_DIM, Obs, pack
 from coordpf_env.scenario import SCENARIOS, RandomStart, Scenario
 from coordpf_env.simulate import simulate
+from coordpf_env.vehicles import Kinematic
 
 FORMATION_TOL = 0.1  # S7 formation error at the end of the episode [m]
 _RUNS: dict[tuple[str, bool, float], Trajectory] = {}
@@ -41,8 +42,10 @@ def run(name: str, saturate: bool, gamma: float = 1.0) -> Trajectory:
     return _RUNS[key]
 
 
-#: presets of the ideal world (S8 presets test their conditions in test_conditions.py)
-IDEAL = sorted(k for k, v in SCENARIOS.items() if v.conditions is None)
+#: presets of the ideal world on the kinematic model (S8 presets test their conditions in
+#: test_conditions.py; the S9 dynamic-model presets in test_backstepping.py)
+IDEAL = sorted(k for k, v in SCENARIOS.items()
+               if v.conditions is None and isinstance(v.vehicle, Kinematic))
 
 
 def assert_converged(traj: Trajectory, label: str) -> None:
