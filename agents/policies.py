@@ -281,6 +281,13 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
         if name == "lyapunov":
             from baselines.lyapunov import LyapunovController, LyapunovGains
 
+            if sc.vehicle.name != "kinematic":  # S9: backstepping on the S5 law
+                from baselines.backstepping import BacksteppingController, BacksteppingGains
+
+                # the given S5 gains over the backstepping defaults (gamma = 0.1 there)
+                base, given = BacksteppingGains(), _gains(spec, LyapunovGains, params)
+                s5 = dataclasses.replace(base.s5, **{k: getattr(given, k) for k in params})
+                return BacksteppingController(sc, dataclasses.replace(base, s5=s5))
             return LyapunovController(_gains(spec, LyapunovGains, params), limits=sc.limits,
                                       names=observation_names(sc))
         if name == "ilos":

@@ -199,4 +199,9 @@ def ilos_policy(env_or_scenario: Any, gains: ILOSGains | None = None) -> ILOSCon
     """ILOS for an env view, a Scenario or a preset name: its control period, limits and
     observation layout."""
     sc = scenario_of(env_or_scenario, "ilos_policy")
+    if sc.vehicle.name != "kinematic":
+        raise ValueError(f"ilos_policy drives the kinematic unicycle (S1: acceleration and yaw "
+                         f"rate commands); scenario {sc.name!r} uses vehicle "
+                         f"{sc.vehicle.name!r} (SPEC S9), whose reference is "
+                         "lyapunov_policy (backstepping)")
     return ILOSController(sc.dt, gains, limits=sc.limits, names=observation_names(sc))

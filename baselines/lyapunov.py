@@ -24,9 +24,10 @@ import numpy as np
 
 from baselines.commands import normalised_action, scenario_of, speed_law
 from coordpf_env.frenet import approach_angle, approach_angle_rate, error_rates, sinc_diff
-from coordpf_env.observation import OBS_NAMES, observation_names, unpack
+from coordpf_env.observation import OBS_NAMES, Obs, observation_names, unpack
 from coordpf_env.scenario import VehicleLimits
 from coordpf_env.validate import GAIN_MAX, Number, spec, validate_fields
+from coordpf_env.vehicles import Kinematic
 
 _GAIN = Number(0.0, GAIN_MAX, lo_open=True)
 
@@ -47,6 +48,20 @@ class LyapunovGains:
 
     def __post_init__(self) -> None:
         validate_fields(self)
+
+
+def s5_yaw_rate(o: Obs, g: LyapunovGains) -> np.ndarray:
+    """S5 yaw rate (9b) from the named observation ``o`` [rad/s]."""
+    delta = approach_angle(o.y_e, o.v, g.theta_a, g.k_delta)
+    _, y_e_dot, _ = error_rates(o.s_e, o.y_e, o.psi_e, o.v, 0.0, o.kappa, o.s_dot)
+    delta_dot = approach_angle_rate(o.y_e, y_e_dot, o.v, g.theta_a, g.k_delta)
+    return (o.kappa * o.s_dot + delta_dot - g.k2 * (o.psi_e - delta)
+            - g.gamma * o.y_e * o.v * sinc_diff(o.psi_e, delta))
+
+
+def s5_accel(o: Obs, g: LyapunovGains) -> np.ndarray:
+    """S5 acceleration (10) from the named observation ``o`` [m/s^2]."""
+    return speed_law(o, g.k4)
 
 
 class LyapunovController:
@@ -70,13 +85,7 @@ class LyapunovController:
     def command(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Physical command (a [m/s^2], r [rad/s]) for observations laid out as ``names``."""
         o = unpack(observation, self.names)
-        g = self.gains
-        delta = approach_angle(o.y_e, o.v, g.theta_a, g.k_delta)
-        _, y_e_dot, _ = error_rates(o.s_e, o.y_e, o.psi_e, o.v, 0.0, o.kappa, o.s_dot)
-        delta_dot = approach_angle_rate(o.y_e, y_e_dot, o.v, g.theta_a, g.k_delta)
-        r = (o.kappa * o.s_dot + delta_dot - g.k2 * (o.psi_e - delta)
-             - g.gamma * o.y_e * o.v * sinc_diff(o.psi_e, delta))
-        return speed_law(o, g.k4), r
+        return s5_accel(o, self.gains), s5_yaw_rate(o, self.gains)
 
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
@@ -86,7 +95,14 @@ class LyapunovController:
         return normalised_action(a, r, self.limits), state
 
 
-def lyapunov_policy(env_or_scenario: Any) -> LyapunovController:
-    """The reference controller (default gains) for an env view, a Scenario or a preset name."""
+def lyapunov_policy(env_or_scenario: Any) -> Any:
+    """The reference controller (default gains) for an env view, a Scenario or a preset name.
+
+    The S5 law for a kinematic fleet; for a dynamic vehicle model (SPEC S9) the
+    backstepping controller of :mod:`baselines.backstepping` built on it.
+    """
     scenario = scenario_of(env_or_scenario, "lyapunov_policy")
+    if not isinstance(scenario.vehicle, Kinematic):
+        from baselines.backstepping import BacksteppingController  # it builds on this module
+        return BacksteppingController(scenario)
     return LyapunovController(limits=scenario.limits, names=observation_names(scenario))

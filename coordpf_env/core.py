@@ -35,15 +35,19 @@ from coordpf_env.paths import FloatArray
 from coordpf_env.realised import Aux, Measurement, RealisedConditions
 from coordpf_env.scenario import FixedStart, RandomStart, Scenario
 from coordpf_env.validate import WORLDS_MAX, Integer, check
+from coordpf_env.vehicles import AUV3DOF, DynamicUnicycle, Kinematic
 
 X, Y, PSI, V, SIGMA = range(5)  # rows of FleetState.q
+R, SWAY = 5, 6  # rows the dynamic models add (S9): yaw rate (both), sway speed (AUV)
+_ROW = {"r": R, "sway": SWAY}
 #: Observation bound on |delta_s| for open paths [m] (closed paths: half a lap).
 DELTA_S_BOUND_OPEN = 100.0
 
 
 @dataclass
 class FleetState:
-    """Simulator state. ``q`` has shape (5, W, N): rows x, y, psi, v, sigma.
+    """Simulator state. ``q`` has shape (5 + E, W, N): rows x, y, psi, v, sigma, then the
+    E rows of the vehicle model (S9: r; r, sway for the AUV); v is the surge speed.
 
     ``aux`` holds the state of the operating conditions (S8; empty without them):
     arrays with the world axis first (see :mod:`coordpf_env.realised`). States are
@@ -118,7 +122,8 @@ class FleetCore:
         #: the operating conditions' stepping (S8), None in the ideal world
         self.realised = (RealisedConditions(cond, self.n, scenario.dt, self.leader_speed)
                          if cond is not None else None)
-        #: optional observation fields appended after the base layout (S8d: ``aoi``)
+        #: optional observation fields appended after the base layout (S8d: ``aoi``; S9:
+        #: ``r``, ``sway``, ``beta``)
         self.extras = observation_extras(scenario)
         #: the full observation layout: base fields, then the extras
         self.obs_names: tuple[str, ...] = (*OBS_NAMES, *self.extras)
@@ -130,6 +135,13 @@ class FleetCore:
         self.lap = (np.array([p.length for p in self.offset_paths]) if self.path.closed else None)
         lim = scenario.limits
         self.a_max, self.r_max, self.v_max = lim.a_max, lim.r_max, lim.v_max
+        #: the vehicle model (S9); the kinematic one keeps the S1 code path untouched
+        self.vehicle = scenario.vehicle
+        self.kinematic = isinstance(self.vehicle, Kinematic)
+        self.rows = 5 + len(self.vehicle.extra_rows)
+        #: physical magnitude of the two normalised action components
+        self.input_max = ((self.a_max, self.r_max) if self.kinematic
+                          else self.vehicle.input_bounds())
         low, high = self._observation_bounds()
         #: float32-exact observation bounds of the full layout (len(obs_names),)
         self.obs_low: FloatArray = low.astype(np.float32).astype(np.float64)
@@ -147,7 +159,7 @@ class FleetCore:
         w = self.num_worlds if num_worlds is None else num_worlds
         n = self.n
         st = self.scenario.start
-        q = np.empty((5, w, n))
+        q = np.zeros((self.rows, w, n))  # dynamic models start with r = sway = 0
         if isinstance(st, FixedStart):
             assert self._fixed_sigma is not None
             q[X] = np.array(st.positions)[:, 0]
@@ -238,22 +250,16 @@ class FleetCore:
         With operating conditions (S8) the clipped command passes the actuator (S8c;
         ``aux["applied"]`` then holds the applied normalised command), the integration
         sees the current and the held measurement (S8a, S8b), and the conditions
-        advance to the new boundary (S8a, S8d).
+        advance to the new boundary (S8a, S8d). For a dynamic model (S9) ``accel``,
+        ``yaw_rate`` are its force and torque.
         """
+        if not self.kinematic:
+            return self._step_dynamic(state, accel, yaw_rate)
         a, r = self.clip_command(accel, yaw_rate)
         a = np.broadcast_to(a, state.q.shape[1:])
         r = np.broadcast_to(r, state.q.shape[1:])
         rc = self.realised
-        sensed = current = None
-        aux = state.aux
-        if rc is not None:
-            aux = dict(aux)
-            if rc.actuation is not None:
-                u = rc.actuate(aux, np.stack([a / self.a_max, r / self.r_max], axis=-1))
-                a, r = u[..., 0] * self.a_max, u[..., 1] * self.r_max
-            sensed = rc.measurement_noise(aux, state.steps)
-            if rc.current_field is not None:
-                current = partial(rc.current, aux)
+        a, r, aux, sensed, current = self._conditions(state, a, r)
         h = self.scenario.dt / self.scenario.substeps
         q = state.q.copy()
         k = np.empty((4, *q.shape))
@@ -285,26 +291,124 @@ class FleetCore:
             aux = rc.advance(aux, t, steps, q[SIGMA][:, 0])
         return FleetState(q, t, steps, aux)
 
+    def _conditions(self, state: FleetState, c0: FloatArray, c1: FloatArray
+                    ) -> tuple[FloatArray, FloatArray, Aux, Measurement | None,
+                               Callable[[FloatArray, FloatArray],
+                                        tuple[FloatArray, FloatArray]] | None]:
+        """The operating conditions over one step (S8): the clipped physical command
+        (c0, c1) through the actuator (S8c), the new aux, the held measurement errors
+        (S8b) and the current field (S8a)."""
+        rc = self.realised
+        sensed = current = None
+        aux = state.aux
+        if rc is not None:
+            aux = dict(aux)
+            if rc.actuation is not None:
+                m0, m1 = self.input_max
+                u = rc.actuate(aux, np.stack([c0 / m0, c1 / m1], axis=-1))
+                c0, c1 = u[..., 0] * m0, u[..., 1] * m1
+            sensed = rc.measurement_noise(aux, state.steps)
+            if rc.current_field is not None:
+                current = partial(rc.current, aux)
+        return c0, c1, aux, sensed, current
+
+    # ------------------------------------------------------------------ dynamic models (S9)
+    def flow_frame(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray,
+                                                 FloatArray, FloatArray]:
+        """S9 / paper eq. 5: (ground-relative velocity x', y'; course cos psi_W, sin psi_W;
+        total speed v_t) of a dynamic model's state rows ``q``. The velocity is relative
+        to the water: a current (S8a) adds to it. The unicycle's course is its heading
+        and v_t = v (signed); at v_t = 0 the AUV's course is its heading."""
+        psi, u = q[PSI], q[V]
+        cpsi, spsi = np.cos(psi), np.sin(psi)
+        if not isinstance(self.vehicle, AUV3DOF):
+            return u * cpsi, u * spsi, cpsi, spsi, u
+        sway = q[SWAY]
+        vx, vy = u * cpsi - sway * spsi, u * spsi + sway * cpsi  # R(psi) [u, v] (eq. 3)
+        v_t = np.hypot(u, sway)
+        moving = v_t > 0.0
+        safe = np.where(moving, v_t, 1.0)
+        return (vx, vy, np.where(moving, vx / safe, cpsi), np.where(moving, vy / safe, spsi),
+                v_t)
+
+    def _derivative_dynamic(self, q: FloatArray, force: FloatArray, torque: FloatArray,
+                            sensed: Measurement | None = None,
+                            current: Callable[[FloatArray, FloatArray],
+                                              tuple[FloatArray, FloatArray]] | None = None
+                            ) -> FloatArray:
+        """dq/dt of a dynamic model (S9) under held force and torque: eq. 3 kinematics
+        (the current, S8a, adds to the water-relative velocity R(psi) [u, v]), the model's
+        own rates (:mod:`coordpf_env.vehicles`), and the S2 target law on the flow-frame
+        errors (course psi_W, total speed v_t; measured ones under S8b)."""
+        x, y, sigma = q[X], q[Y], q[SIGMA]
+        vx, vy, cw, sw, v_t = self.flow_frame(q)
+        p = self.path.pose(sigma)
+        px, py = offset_point(p.x, p.y, p.cos_theta, p.sin_theta, self.d)
+        out = np.empty_like(q)
+        out[X], out[Y], out[PSI] = vx, vy, q[R]
+        if current is not None:
+            wx, wy = current(x, y)
+            out[X] += wx
+            out[Y] += wy
+        if sensed is not None:
+            x, y, v_t = x + sensed.x, y + sensed.y, v_t + sensed.v
+            cw, sw = sensed.heading(cw, sw)
+        s_e, _, cos_pe, _ = frenet_errors(x, y, cw, sw, px, py, p.cos_theta, p.sin_theta)
+        model = self.vehicle
+        if isinstance(model, AUV3DOF):
+            out[V], out[SWAY], out[R] = model.rates(q[V], q[SWAY], q[R], force, torque)
+        else:
+            assert isinstance(model, DynamicUnicycle)
+            out[V], out[R] = model.rates(q[V], q[R], force, torque)
+        out[SIGMA] = target_speed(s_e, v_t, cos_pe, self.scenario.k1) / (1.0 - self.d * p.kappa)
+        return out
+
+    def _step_dynamic(self, state: FleetState, force: FloatArray, torque: FloatArray
+                      ) -> FleetState:
+        """One control period of a dynamic model: classic RK4, inputs clipped and held."""
+        f_max, n_max = self.input_max
+        f = np.broadcast_to(np.clip(force, -f_max, f_max), state.q.shape[1:])
+        n = np.broadcast_to(np.clip(torque, -n_max, n_max), state.q.shape[1:])
+        f, n, aux, sensed, current = self._conditions(state, f, n)
+        h = self.scenario.dt / self.scenario.substeps
+        q = state.q.copy()
+        for _ in range(self.scenario.substeps):
+            k1 = self._derivative_dynamic(q, f, n, sensed, current)
+            k2 = self._derivative_dynamic(q + 0.5 * h * k1, f, n, sensed, current)
+            k3 = self._derivative_dynamic(q + 0.5 * h * k2, f, n, sensed, current)
+            k4 = self._derivative_dynamic(q + h * k3, f, n, sensed, current)
+            q += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        t, steps = state.t + self.scenario.dt, state.steps + 1
+        if self.realised is not None:
+            aux = self.realised.advance(aux, t, steps, q[SIGMA][:, 0])
+        return FleetState(q, t, steps, aux)
+
     # ------------------------------------------------------------------ observation
     def frame(self, state: FleetState) -> Frame:
         """Errors (S2), coordination (S4) and reference speeds at the current state.
+
+        A dynamic model's errors are those of its flow frame (S9: course psi_W = psi +
+        beta and total speed v_t in place of psi and v), and its observation carries
+        the model's fields (r; sway and beta for the AUV).
 
         ``Frame.obs`` holds the true quantities; ``Frame.measured`` what the agents
         observe: the same object in the ideal world, else computed from the measured
         pose (S8b) and the followers' predicted sigma_1 (S8d, with the age of
         information ``aoi``).
         """
-        x, y, psi, v, sigma = state.q
+        x, y, psi, v, sigma = state.q[:5]
         tgt = self.targets(sigma)
+        if self.kinematic:
+            cpsi, spsi = np.cos(psi), np.sin(psi)
+        else:  # S9: the flow frame's course psi_W = psi + beta and total speed v_t
+            _, _, cpsi, spsi, v = self.flow_frame(state.q)
         t = state.t[:, None]  # (W, 1): the leader's desired speed v_1^d(t) and its rate (S4)
         v1, v1_dot = self.leader_speed.value(t), self.leader_speed.rate(t)
-        obs, slot = self._quantities(x, y, np.cos(psi), np.sin(psi), v, tgt, sigma[:, :1],
-                                     v1, v1_dot)
+        obs, slot = self._quantities(x, y, cpsi, spsi, v, tgt, sigma[:, :1], v1, v1_dot)
         measured = obs
         rc = self.realised
         if rc is not None and (rc.sensing is not None or rc.link is not None):
             m = rc.measurement_noise(state.aux, state.steps)
-            cpsi, spsi = np.cos(psi), np.sin(psi)
             if m is not None:
                 x, y, v = x + m.x, y + m.y, v + m.v
                 cpsi, spsi = m.heading(cpsi, spsi)
@@ -317,6 +421,10 @@ class FleetCore:
             measured, _ = self._quantities(x, y, cpsi, spsi, v, tgt, sigma1_hat, v1, v1_dot)
             if aoi is not None:
                 measured = measured._replace(aoi=aoi)
+        if not self.kinematic:  # S9 fields (measured as they are)
+            fields = self._model_fields(state.q)
+            obs = obs._replace(**fields)
+            measured = measured._replace(**fields)
         return Frame(obs, tgt.x, tgt.y, tgt.theta, slot.x, slot.y, measured)
 
     def _quantities(self, x: FloatArray, y: FloatArray, cpsi: FloatArray, spsi: FloatArray,
@@ -340,6 +448,13 @@ class FleetCore:
                                      sc.k_v, delta_s, s_dot, self.follower)
         obs = Obs(s_e, y_e, psi_e, delta_s, v.copy(), tgt.kappa, tgt.dkappa, s_dot, v_d, v_d_dot)
         return obs, slot
+
+    def _model_fields(self, q: FloatArray) -> dict[str, FloatArray]:
+        """The S9 observation fields of a dynamic model's state: r (and sway, beta)."""
+        out = {name: q[_ROW[name]].copy() for name in self.vehicle.extra_rows}
+        if isinstance(self.vehicle, AUV3DOF):
+            out["beta"] = np.arctan2(q[SWAY], q[V])
+        return out
 
     def formation_error(self, state: FleetState, frame: Frame) -> FloatArray:
         """S7 geometric formation error (W, N) [m], independent of the targets.
@@ -404,6 +519,10 @@ class FleetCore:
                 assert link is not None
                 extra_low.append(0.0)
                 extra_high.append(sc.horizon + link.latency + link.period + sc.dt)
+            else:  # S9 fields
+                bound = {"r": 2.0 * self.r_max, "sway": self.v_max, "beta": np.pi}[name]
+                extra_low.append(-bound)
+                extra_high.append(bound)
         return np.concatenate([low, extra_low]), np.concatenate([high, extra_high])
 
     def position_bounds(self) -> tuple[FloatArray, FloatArray]:
@@ -492,10 +611,15 @@ class FleetCore:
 
     # ------------------------------------------------------------------ actions
     def scale_action(self, action: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Normalised action (..., 2) in [-1, 1] -> physical (a [m/s^2], r [rad/s])."""
+        """Normalised action (..., 2) in [-1, 1] -> physical (a [m/s^2], r [rad/s]); a
+        dynamic model's (force [N], torque [N m]) (S9)."""
+        if not self.kinematic:
+            return action[..., 0] * self.input_max[0], action[..., 1] * self.input_max[1]
         return action[..., 0] * self.a_max, action[..., 1] * self.r_max
 
     def normalise_command(self, accel: FloatArray, yaw_rate: FloatArray) -> FloatArray:
-        """Physical (a, r) -> normalised action (..., 2), clipped to [-1, 1]."""
-        return np.clip(np.stack([np.asarray(accel) / self.a_max,
-                                 np.asarray(yaw_rate) / self.r_max], axis=-1), -1.0, 1.0)
+        """Physical (a, r) (or a dynamic model's force, torque) -> normalised action (..., 2),
+        clipped to [-1, 1]."""
+        a_max, r_max = self.input_max
+        return np.clip(np.stack([np.asarray(accel) / a_max,
+                                 np.asarray(yaw_rate) / r_max], axis=-1), -1.0, 1.0)

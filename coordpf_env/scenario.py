@@ -38,6 +38,7 @@ from coordpf_env.paths import (
     Path,
     Sinusoid,
     WaypointSpline,
+    clothoid_transitions,
     racetrack,
 )
 from coordpf_env.speed import SineSpeed, SpeedProfile, as_profile
@@ -53,6 +54,15 @@ from coordpf_env.validate import (
     Vector,
     spec,
     validate_fields,
+)
+from coordpf_env.vehicles import (
+    AUV3DOF,
+    VEHICLE_NAMES,
+    VEHICLE_SPEC,
+    DynamicUnicycle,
+    Kinematic,
+    VehicleModel,
+    as_vehicle,
 )
 
 Range = tuple[float, float]
@@ -191,6 +201,11 @@ class Scenario:
         corridor: an episode terminates when any vehicle's |s_e| or |y_e| exceeds it
             [m], in (0, 1e4].
         reward: reward weights.
+        vehicle: the fleet's vehicle model (SPEC S9): a :class:`Kinematic`,
+            :class:`DynamicUnicycle` or :class:`AUV3DOF` instance, or one of the names
+            ``"kinematic"`` (default), ``"dynamic_unicycle"``, ``"auv3dof"`` (default
+            parameters). A dynamic model's top speed must exceed the largest reference
+            speed; ``limits`` then bounds only the speed (observation box, references).
         conditions: operating conditions (S8: current, sensing, actuation, the sigma_1
             link), a :class:`~coordpf_env.conditions.Conditions`; None (the default) is
             the paper's ideal world.
@@ -217,11 +232,13 @@ class Scenario:
         Number(0.0, V.CORRIDOR_MAX, lo_open=True, unit="m")))
     reward: RewardWeights = field(default_factory=RewardWeights,
                                   metadata=spec(Instance((RewardWeights,))))
+    vehicle: VehicleModel = field(default_factory=Kinematic, metadata=spec(VEHICLE_SPEC))
     conditions: Conditions | None = field(default=None, metadata=spec(Optional(
         Instance((Conditions,)))))
 
     def __post_init__(self) -> None:
         validate_fields(self)
+        object.__setattr__(self, "vehicle", as_vehicle(self.vehicle))
         n = self.n_vehicles
         if self.offsets[0] != 0.0:
             raise V.fail("Scenario.offsets[0]", self.offsets[0],
@@ -259,6 +276,12 @@ class Scenario:
                          f"must exceed the largest reference speed {v_ref_max:.4f} m/s "
                          f"(max (1 - d kappa) max(v1_d) + k_v with v1_d = {self.v1_d!r}, "
                          f"k_v = {self.k_v!r} m/s)")
+        top = self.vehicle.top_speed()
+        if v_ref_max >= top:
+            raise V.fail(f"{type(self.vehicle).__name__}.force_max",
+                         getattr(self.vehicle, "force_max", None),
+                         f"the vehicle's top speed {top:.4f} m/s must exceed the largest "
+                         f"reference speed {v_ref_max:.4f} m/s (S9)")
         v_max = self.limits.v_max
         if isinstance(self.start, FixedStart):
             if len(self.start.positions) != self.n_vehicles:
@@ -300,6 +323,10 @@ def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     existed before them are unchanged.
     """
     out = dataclasses.asdict(scenario)
+    if isinstance(scenario.vehicle, Kinematic):
+        del out["vehicle"]  # the default model: config hashes of kinematic scenarios unchanged
+    else:
+        out["vehicle"] = {"type": type(scenario.vehicle).__name__, **out["vehicle"]}
     out["path"] = {"type": type(scenario.path).__name__, **dataclasses.asdict(scenario.path)}  # type: ignore[call-overload]
     out["start"] = {"type": type(scenario.start).__name__, **out["start"]}
     if scenario.conditions is None:
@@ -390,6 +417,47 @@ def _waypoints() -> Scenario:
                     horizon=100.0)
 
 
+def _paper_dynamic() -> Scenario:
+    """SPEC S6 on the dynamic unicycle (S9, default parameters): force and torque inputs."""
+    return dataclasses.replace(_paper(), name="paper_dynamic", vehicle=DynamicUnicycle())
+
+
+def _paper_auv() -> Scenario:
+    """SPEC S6 on REMUS 100-like AUVs (S9, :class:`AUV3DOF` defaults): the paper's future
+    work. Its speeds (1 and 1.14 m/s, references up to 1.64 m/s) sit below REMUS's
+    1.5 m/s cruise and 2.48 m/s top speed."""
+    return dataclasses.replace(_paper(), name="paper_auv", vehicle=AUV3DOF())
+
+
+def pipeline_path(leg: float = 120.0, radius: float = 25.0, legs: int = 4,
+                  transition: float = 15.0) -> Composite:
+    """Lawn-mower survey track: ``legs`` parallel legs of ``leg`` m along +x, joined by
+    alternating left/right half turns of ``radius`` m (track spacing 2 radius), each
+    straight/arc join a clothoid of ``transition`` m (G2, SPEC S3)."""
+    g1: list[tuple[object, ...]] = []
+    for k in range(legs):
+        g1.append(("line", leg))
+        if k < legs - 1:
+            g1.append(("arc", radius, math.pi if k % 2 == 0 else -math.pi))
+    return Composite(segments=clothoid_transitions(tuple(g1), transition, closed=False),
+                     start=(0.0, 0.0), heading=0.0, closed=False)
+
+
+def _auv_pipeline() -> Scenario:
+    """Three AUVs survey a pipeline on parallel tracks 6 m apart (the pipeline under the
+    leader), over a G2 lawn-mower pattern of four 120 m legs and 25 m half turns: the
+    paper's motivating application (section I) on its future-work vehicle. The wings swap
+    between inside (radius 19 m) and outside (31 m) at every turn; v_1^d = 1.2 m/s."""
+    return Scenario(
+        name="auv_pipeline", path=pipeline_path(), offsets=(0.0, 6.0, -6.0),
+        limits=VehicleLimits(v_max=2.4), k1=1.0, v1_d=1.2, k_v=0.3,
+        start=FixedStart(positions=((-5.0, -4.0), (-8.0, 2.0), (-3.0, -11.0)),
+                         headings=(0.3, -0.2, 0.0), speeds=(0.5, 0.5, 0.5)),
+        dt=0.1, horizon=450.0, corridor=30.0, vehicle=AUV3DOF())
+
+
+
+
 # --------------------------------------------------------------------------- S8 presets
 #: S8a: a 0.2 m/s current flowing north (+y), across the vehicles' initial heading (east)
 PAPER_CURRENT = ConstantCurrent(speed=0.2, direction=math.pi / 2)
@@ -422,7 +490,8 @@ _paper_harsh = _paper_with("paper_harsh", Conditions(
 
 _PRESETS = {f().name: f() for f in (_paper, _line, _circle, _sine, _figure_eight, _racetrack,
                                      _fleet5, _waypoints, _varying_speed, _paper_current,
-                                     _paper_noisy, _paper_lag, _paper_lossy, _paper_harsh)}
+                                     _paper_noisy, _paper_lag, _paper_lossy, _paper_harsh,
+                                     _paper_dynamic, _paper_auv, _auv_pipeline)}
 #: Named scenario presets (read-only mapping name -> Scenario).
 SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_PRESETS)
 
@@ -446,6 +515,7 @@ def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:
 
 
 __all__ = [
-    "Composite", "FixedStart", "RandomStart", "RewardWeights", "SCENARIOS", "Scenario",
+    "AUV3DOF", "Composite", "DynamicUnicycle", "FixedStart", "Kinematic", "VEHICLE_NAMES",
+    "RandomStart", "RewardWeights", "SCENARIOS", "Scenario",
     "VehicleLimits", "config_hash", "get_scenario", "scenario_dict",
 ]
