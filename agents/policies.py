@@ -1,4 +1,4 @@
-"""Policies by name: the reference controller, the floors, and trained PPO runs.
+"""Policies by name: the reference controller, the floors, and trained PPO/SAC runs.
 
 :func:`load_policy` turns a policy spec into an object with the one policy interface
 (:class:`coordpf_env.policy.Policy`: ``predict(obs (n, D)) -> (actions (n, 2), state)``).
@@ -9,20 +9,22 @@ here, so they accept the same names:
   ``"lyapunov:gamma=0.1,k2=2"`` overrides :class:`~baselines.lyapunov.LyapunovGains`.
 - ``"zero"``: zero commands; ``"random"`` (``"random:seed=3"``): uniform actions.
 - ``"ppo"``: the shipped policy :data:`PRETRAINED`.
-- a run folder written by ``coordpf train ppo``, or one of its states (``best/``,
-  ``model/``, ``checkpoints/step_<n>/``): a :class:`PPOPolicy`. In a run folder the
-  best state by evaluation formation error (``best/``) is used when present, else the
-  final ``model/``. States are data files (:mod:`agents.run_folder`), loaded without
-  unpickling anything.
+- a run folder written by ``coordpf train ppo`` or ``coordpf train sac``, or one of
+  its states (``best/``, ``model/``, ``checkpoints/step_<n>/``): a
+  :class:`TrainedPolicy`. In a run folder the best state by evaluation formation
+  error (``best/``) is used when present, else the final ``model/``. States are data
+  files (:mod:`agents.run_folder`), loaded without unpickling anything. A residual
+  run (``state.json``'s ``residual``, :mod:`agents.residual`) is loaded with its
+  reference controller built for the scenario, and acts with the composed action.
 - a legacy SB3 run folder or model ``.zip`` (with ``*_vecnormalize.pkl`` beside it):
   loading it unpickles code stored in the files, so it needs ``trust=True``
   (``--trust``); convert it once with ``python -m agents.convert_legacy``.
 - a run folder written by ``coordpf train rllib`` (it holds ``rllib_run.json``): an
   :class:`agents.rllib_policy.RLlibPolicy` (needs the ``[ray]`` extra).
 
-A :class:`PPOPolicy` sees raw observations, exactly like the reference controller:
+A :class:`TrainedPolicy` sees raw observations, exactly like the reference controller:
 it normalises them with the saved statistics (observations only, never updated) and
-calls the SB3 policy deterministically.
+calls the SB3 policy deterministically (``PPOPolicy`` is its older name).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.residual import Residual
 from agents.run_folder import (
     BEST_DIR,
     CONFIG_FILE,
@@ -85,24 +88,27 @@ def vecnormalize_file(model_path: FsPath) -> FsPath:
     return model_path.with_name(stem + "_vecnormalize.pkl")
 
 
-class PPOPolicy:
-    """A trained SB3 PPO policy behind the policy interface, fed raw observations.
+class TrainedPolicy:
+    """A trained SB3 PPO or SAC policy behind the policy interface, fed raw observations.
 
     Args:
-        model: the SB3 ``ActorCriticPolicy`` (or a PPO model); anything with
-            ``predict`` and the per-agent ``observation_space``.
+        model: the SB3 policy (``ActorCriticPolicy``, ``SACPolicy``) or model; anything
+            with ``predict`` and the per-agent ``observation_space``.
         obs_normalizer: the saved statistics (:class:`NormalizerStats`, or a live
             ``VecNormalize`` in training), or None when the run did not normalise.
         source: where it was loaded from (for messages).
         num_timesteps: training steps behind the weights, when known.
+        residual: for a residual run, its spec bound to the scenario's reference
+            (:class:`agents.residual.Residual`): the action is then the composition.
     """
 
     def __init__(self, model: Any, obs_normalizer: Any = None, source: str = "",
-                 num_timesteps: int | None = None) -> None:
+                 num_timesteps: int | None = None, residual: Residual | None = None) -> None:
         self.model = model
         self.obs_normalizer = obs_normalizer  # normalize_obs never updates its statistics
         self.source = source
         self.num_timesteps = num_timesteps
+        self.residual = residual
         self.obs_dim = int(model.observation_space.shape[0])
         #: whether the policy was trained on the minimal observation (D = 4)
         self.minimal_obs = self.obs_dim == MINIMAL_DIM
@@ -111,7 +117,9 @@ class PPOPolicy:
         """``loaded FILE (N training steps)``: which model a command evaluates."""
         steps = "unknown" if self.num_timesteps is None else f"{self.num_timesteps:,}"
         norm = "with" if self.obs_normalizer is not None else "without"
-        return f"loaded {self.source} ({steps} training steps, {norm} observation normalisation)"
+        extra = "" if self.residual is None else f", {self.residual.spec.describe()}"
+        return (f"loaded {self.source} ({steps} training steps, {norm} observation "
+                f"normalisation{extra})")
 
     def normalise(self, observation: np.ndarray) -> np.ndarray:
         """Observations as the network saw them in training (float32)."""
@@ -120,18 +128,31 @@ class PPOPolicy:
             return obs
         return np.asarray(self.obs_normalizer.normalize_obs(obs))
 
-    def predict(self, observation: np.ndarray, state: Any = None,
+    def learned(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """Normalised actions (n, 2) in [-1, 1] for raw observations (n, D)."""
+        """The network's own actions (n, 2) in [-1, 1] (for a residual run: the correction)."""
         obs = np.asarray(observation)
         if obs.shape[-1] != self.obs_dim:
-            raise ValueError(f"PPO policy {self.source!r} expects observations with last "
+            raise ValueError(f"trained policy {self.source!r} expects observations with last "
                              f"dimension {self.obs_dim}, got shape {obs.shape}")
         action, state = self.model.predict(self.normalise(obs), state=state,
                                            episode_start=episode_start,
                                            deterministic=deterministic)
         return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0), state
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Normalised actions (n, 2) in [-1, 1] for raw observations (n, D)."""
+        action, state = self.learned(observation, state, episode_start, deterministic)
+        if self.residual is not None:
+            action = self.residual.apply(np.asarray(observation), action)
+        return action, state
+
+
+#: the older name (PPO was the only algorithm)
+PPOPolicy = TrainedPolicy
 
 
 def state_of(path: FsPath) -> FsPath | None:
@@ -184,12 +205,21 @@ def load_legacy(path: FsPath, device: str = "cpu") -> tuple[Any, NormalizerStats
     return model, normalizer, model_path
 
 
-def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False) -> PPOPolicy:
-    """A :class:`PPOPolicy` from a run folder, a state directory or (trusted) a legacy one.
+def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
+             scenario: str | Scenario | None = None) -> TrainedPolicy:
+    """A :class:`TrainedPolicy` (PPO or SAC) from a run folder, a state directory or
+    (trusted) a legacy one.
+
+    Args:
+        path: the run folder or state.
+        device: torch device of a legacy model.
+        trust: allow unpickling a legacy folder.
+        scenario: the scenario the policy will act in; required for a residual run
+            (its reference controller is built for it).
 
     Raises:
-        ValueError: no model there, a damaged or mismatched file, or a legacy folder
-            without ``trust``.
+        ValueError: no model there, a damaged or mismatched file, a legacy folder
+            without ``trust``, or a residual run without ``scenario``.
     """
     p = FsPath(path)
     if not p.exists():
@@ -197,14 +227,22 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False) -> PP
     state_dir = state_of(p) if p.is_dir() else None
     if state_dir is not None:
         state = read_state(state_dir)
-        return PPOPolicy(state.build_policy(), state.normalizer, str(state_dir),
-                         state.num_timesteps)
+        spec = state.residual
+        residual = None
+        if spec is not None:
+            if scenario is None:
+                raise RunFolderError(f"{str(state_dir)!r} is a residual policy "
+                                     f"({spec.describe()}): it acts only with its reference, "
+                                     "which needs the scenario (load_policy(spec, scenario))")
+            residual = Residual(spec, get_scenario(scenario))
+        return TrainedPolicy(state.build_policy(), state.normalizer, str(state_dir),
+                             state.num_timesteps, residual)
     if is_legacy(p):
         if not trust:
             raise RunFolderError(f"{str(p)!r} is a legacy SB3 run folder/model (pickles): "
                                  f"{TRUST_HINT}")
         model, normalizer, model_path = load_legacy(p, device)
-        return PPOPolicy(model.policy, normalizer, str(model_path), int(model.num_timesteps))
+        return TrainedPolicy(model.policy, normalizer, str(model_path), int(model.num_timesteps))
     raise RunFolderError(f"no PPO model at {str(p)!r}: expected a run folder of coordpf train "
                          f"(with {BEST_DIR}/ or {MODEL_DIR}/), one of its states, or a legacy "
                          "model .zip")
@@ -297,9 +335,9 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
                              f"{sc.name!r} has {sc.n_vehicles} vehicles")
         return rllib
     # --- end rllib
-    policy = load_ppo(path, trust=trust)
+    policy = load_ppo(path, trust=trust, scenario=sc)
     if policy.obs_dim not in (OBS_DIM, MINIMAL_DIM):
-        raise ValueError(f"PPO model {spec!r} has observation dimension {policy.obs_dim}; "
+        raise ValueError(f"trained model {spec!r} has observation dimension {policy.obs_dim}; "
                          f"coordpf observations have {OBS_DIM} (or {MINIMAL_DIM} minimal)")
     return policy
 

@@ -4,15 +4,21 @@ A run folder holds ``config.json`` (the resolved config, the original command, t
 resume history) and *states*: directories written atomically (a temporary directory
 renamed into place, so a state is either complete or absent), each with
 
-    state.json        format, num_timesteps, observation/action spaces, policy_kwargs,
-                      sha256 of the files below (written last)
-    policy.pt         the ActorCriticPolicy state dict (``torch.load(weights_only=True)``)
-    optimizer.pt      the optimizer state dict (training states only)
+    state.json        format, algorithm ("ppo" or "sac"; absent: "ppo"), residual (null
+                      or the residual spec, :mod:`agents.residual`), num_timesteps,
+                      observation/action spaces, policy_kwargs, sha256 of the files below
+                      (written last); training states add n_updates (and SAC's
+                      log_ent_coef)
+    policy.pt         the policy state dict (``torch.load(weights_only=True)``): PPO's
+                      ActorCriticPolicy, SAC's SACPolicy (actor, critic, critic target)
+    optimizer.pt      the optimizer state dict (training states only; SAC: one per
+                      actor, critic and entropy coefficient). SAC's replay buffer is not
+                      stored (:mod:`agents.algorithms`)
     normalizer.json   VecNormalize statistics: obs_rms / ret_rms mean, var, count, clip
                       values, epsilon, gamma (absent when the run did not normalise)
 
 The states of a run: ``model/`` (final), ``best/`` (best by evaluation formation error)
-and ``checkpoints/step_<n>/``. Loading rebuilds SB3's ``ActorCriticPolicy`` from the
+and ``checkpoints/step_<n>/``. Loading rebuilds the algorithm's SB3 policy from the
 spaces and ``policy_kwargs`` and loads the weights; nothing is unpickled. Legacy SB3
 folders (``*.zip`` + ``*_vecnormalize.pkl``) need unpickling and are loaded only with
 ``trust=True`` (:mod:`agents.policies`, :mod:`agents.convert_legacy`).
@@ -182,18 +188,22 @@ def write_json_atomic(path: FsPath, doc: Any) -> None:
 
 def save_state(target: FsPath, policy: Any, normalizer: NormalizerStats | None,
                num_timesteps: int, policy_kwargs: Mapping[str, Any], *,
-               optimizer: Any = None, extra: Mapping[str, Any] | None = None) -> FsPath:
+               optimizer: Any = None, extra: Mapping[str, Any] | None = None,
+               algorithm: str = "ppo", residual: Mapping[str, Any] | None = None) -> FsPath:
     """Write a state directory atomically (see the module docstring); returns ``target``.
 
     Args:
         target: the state directory (``run/model``, ``run/best``, ``run/checkpoints/step_N``);
             an existing one is replaced.
-        policy: the SB3 ``ActorCriticPolicy`` (``model.policy``).
+        policy: the SB3 policy (``model.policy``: PPO's ActorCriticPolicy, SAC's SACPolicy).
         normalizer: its normalisation statistics, or None.
         num_timesteps: training steps behind the weights.
         policy_kwargs: the keyword arguments the policy was built with (JSON values).
-        optimizer: the optimizer whose state is kept (training states), or None.
+        optimizer: the optimizer (or a dict of optimizer state dicts) whose state is
+            kept (training states), or None.
         extra: more JSON fields for ``state.json`` (e.g. the evaluation score).
+        algorithm: ``"ppo"`` or ``"sac"`` (which policy class loading rebuilds).
+        residual: the residual spec (:class:`agents.residual.ResidualSpec` as JSON), or None.
     """
     import torch
 
@@ -205,13 +215,16 @@ def save_state(target: FsPath, policy: Any, normalizer: NormalizerStats | None,
     torch.save(policy.state_dict(), tmp / WEIGHTS_FILE)
     files = [WEIGHTS_FILE]
     if optimizer is not None:
-        torch.save(optimizer.state_dict(), tmp / OPTIMIZER_FILE)
+        state = optimizer if isinstance(optimizer, Mapping) else optimizer.state_dict()
+        torch.save(dict(state), tmp / OPTIMIZER_FILE)
         files.append(OPTIMIZER_FILE)
     if normalizer is not None:
         (tmp / NORMALIZER_FILE).write_text(json.dumps(normalizer.to_json(), allow_nan=False))
         files.append(NORMALIZER_FILE)
     obs, act = policy.observation_space, policy.action_space
-    doc = {"format": FORMAT, "num_timesteps": int(num_timesteps),
+    doc = {"format": FORMAT, "algorithm": algorithm,
+           "residual": None if residual is None else dict(residual),
+           "num_timesteps": int(num_timesteps),
            "observation_space": {"low": obs.low.tolist(), "high": obs.high.tolist()},
            "action_space": {"low": act.low.tolist(), "high": act.high.tolist()},
            "policy_kwargs": dict(policy_kwargs), "normalizer": normalizer is not None,
@@ -241,8 +254,20 @@ class LoadedState:
     def num_timesteps(self) -> int:
         return int(self.meta["num_timesteps"])
 
+    @property
+    def algorithm(self) -> str:
+        """``"ppo"`` or ``"sac"`` (states written before SAC existed are PPO's)."""
+        return str(self.meta.get("algorithm", "ppo"))
+
+    @property
+    def residual(self) -> Any:
+        """The state's :class:`agents.residual.ResidualSpec`, or None (not residual)."""
+        from agents.residual import ResidualSpec
+
+        return ResidualSpec.from_json(self.meta.get("residual"))
+
     def build_policy(self) -> Any:
-        """SB3's ActorCriticPolicy rebuilt from the spaces and policy_kwargs, weights loaded."""
+        """The SB3 policy rebuilt from the spaces and policy_kwargs, weights loaded."""
         return build_policy(self.meta, self.weights, str(self.path))
 
 
@@ -290,6 +315,14 @@ def read_meta(path: FsPath) -> dict[str, Any]:
     _space(meta, "action_space", where)
     if not isinstance(meta.get("policy_kwargs"), dict):
         raise RunFolderError(f"{where}: policy_kwargs must be an object")
+    from agents.algorithms import get_algorithm
+    from agents.residual import ResidualSpec
+
+    try:
+        get_algorithm(meta.get("algorithm", "ppo"))
+        ResidualSpec.from_json(meta.get("residual"))
+    except ValueError as err:
+        raise RunFolderError(f"{where}: {err}") from None
     if not isinstance(meta.get("files"), dict) or WEIGHTS_FILE not in meta["files"]:
         raise RunFolderError(f"{where}: 'files' must list {WEIGHTS_FILE} with its sha256")
     if not isinstance(meta.get("normalizer"), bool) or \
@@ -345,15 +378,19 @@ def read_state(path: FsPath, optimizer: bool = False) -> LoadedState:
 
 
 def build_policy(meta: Mapping[str, Any], weights: Mapping[str, Any], where: str) -> Any:
-    """An SB3 ActorCriticPolicy from a state's spaces and policy_kwargs, weights loaded."""
+    """The state's SB3 policy (by ``algorithm``) from its spaces and policy_kwargs,
+    weights loaded."""
     from gymnasium import spaces
-    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from agents.algorithms import get_algorithm
+
+    policy_class = get_algorithm(meta.get("algorithm", "ppo")).policy_class()
 
     obs_low, obs_high = _space(meta, "observation_space", where)
     act_low, act_high = _space(meta, "action_space", where)
     kwargs = dict(meta["policy_kwargs"])
     try:
-        policy = ActorCriticPolicy(spaces.Box(obs_low, obs_high, dtype=np.float32),
+        policy = policy_class(spaces.Box(obs_low, obs_high, dtype=np.float32),
                                    spaces.Box(act_low, act_high, dtype=np.float32),
                                    lambda _: 0.0, **kwargs)
     except (TypeError, ValueError, KeyError) as err:
@@ -428,7 +465,7 @@ def is_legacy(path: FsPath) -> bool:
 
 
 def policy_kwargs_of(model: Any) -> dict[str, Any]:
-    """The keyword arguments SB3's PPO built ``model.policy`` with (JSON values only)."""
+    """The keyword arguments SB3's PPO or SAC built ``model.policy`` with (JSON values only)."""
     kwargs = dict(model.policy_kwargs)
     if getattr(model, "use_sde", False):
         kwargs["use_sde"] = True
@@ -441,9 +478,19 @@ def policy_kwargs_of(model: Any) -> dict[str, Any]:
 
 
 def save_model_state(target: FsPath, model: Any, normalizer: Any, *, optimizer: bool,
-                     extra: Mapping[str, Any] | None = None) -> FsPath:
-    """:func:`save_state` of a live SB3 PPO model and its VecNormalize (or None)."""
+                     extra: Mapping[str, Any] | None = None,
+                     residual: Mapping[str, Any] | None = None) -> FsPath:
+    """:func:`save_state` of a live SB3 PPO or SAC model and its VecNormalize (or None).
+
+    ``optimizer``: a training state (the algorithm's optimiser state and training
+    fields, :mod:`agents.algorithms`); ``residual``: the run's residual spec as JSON.
+    """
+    from agents.algorithms import algorithm_of
+
+    algo = algorithm_of(model)
     stats = None if normalizer is None else NormalizerStats.from_vecnormalize(normalizer)
+    fields = {**(algo.training_meta(model) if optimizer else {}), **(extra or {})}
     return save_state(target, model.policy, stats, int(model.num_timesteps),
                       policy_kwargs_of(model),
-                      optimizer=model.policy.optimizer if optimizer else None, extra=extra)
+                      optimizer=algo.optimizer_state(model) if optimizer else None,
+                      extra=fields, algorithm=algo.name, residual=residual)

@@ -1,11 +1,17 @@
-"""``coordpf train ppo``: PPO with parameter sharing on the native vec env.
+"""``coordpf train ppo|sac``: PPO or SAC with parameter sharing on the native vec env.
 
     coordpf train ppo --scenario paper --timesteps 1000000 --seed 0 --out runs/paper \\
         [--config FILE] [--set ppo.learning_rate=1e-4 ...] [--curriculum line,circle,sine] \\
-        [--n-worlds W] [--resume | --overwrite] [--torch-threads T] [--debug]
+        [--n-worlds W] [--residual lyapunov] [--resume | --overwrite] [--torch-threads T]
+    coordpf train sac ... (the same options; ``sac.*`` keys)
 
 One policy drives every vehicle (each vehicle is a slot of
 :class:`agents.vec_env.CoordPFVecEnv`), behind ``VecMonitor`` and ``VecNormalize``.
+What differs between the algorithms lives in :mod:`agents.algorithms`; everything
+below is shared. ``--residual lyapunov`` (config ``residual: {"policy": "lyapunov",
+"scale": 0.3}``) trains a correction on the reference controller: the env applies
+``clip(reference(obs) + scale * learned(obs), -1, 1)`` (:mod:`agents.residual`,
+:class:`agents.vec_env.ResidualVecEnv`) and every saved state records the spec.
 During training a callback evaluates the current policy every ``eval.freq``
 timesteps on a separate, seeded ParallelEnv through the same rollout loop as
 ``coordpf eval``, logs the S7 metrics to TensorBoard (``eval/formation_rms`` ...)
@@ -22,15 +28,18 @@ and keeps the best model by formation error (not by reward). The run folder
 
 Every state is written atomically (a temporary directory renamed into place).
 Configuration: ``agents/configs/default.json``, overlaid by
-``agents/configs/<scenario>.json`` when it exists, by ``--config FILE``, by
-``--set key.sub=value`` (JSON values) and by the explicit flags, in that order;
-``ppo.*`` keys are checked against ``stable_baselines3.PPO``'s parameters and
-``ppo.policy_kwargs.*`` against ``ActorCriticPolicy``'s before anything is written.
+``agents/configs/<scenario>.json`` when it exists, by ``agents/configs/algo/<algorithm>.json``
+when it exists (SAC's slot count), by ``--config FILE``, by ``--set key.sub=value``
+(JSON values) and by the explicit flags, in that order; ``ppo.*`` / ``sac.*`` keys are
+checked against the SB3 class's parameters and value rules, and ``*.policy_kwargs.*``
+against its policy's, before anything is written.
 ``--out`` must be empty or new, unless ``--overwrite`` (replace a run folder) or
 ``--resume``: continue from the newest complete state (final model or checkpoint;
 a damaged one is skipped with a warning) with the saved config (``--timesteps``
 may raise the total). PPO trains in whole rollouts of ``n_steps`` x slots
-agent-steps, so the total is rounded up to a whole number of rollouts (printed).
+agent-steps (SAC in ``train_freq`` x slots), so the total is rounded up to a whole
+number of them (printed). A resumed SAC run restarts its replay buffer (see
+:mod:`agents.algorithms`).
 """
 
 from __future__ import annotations
@@ -49,12 +58,16 @@ from typing import Any
 
 import numpy as np
 
+from agents.algorithms import ALGORITHMS as SB3_ALGORITHMS
+from agents.algorithms import Algorithm, get_algorithm, unknown_keys
+from agents.residual import ResidualSpec
 from agents.run_folder import (
     BEST_DIR,
     CHECKPOINT_DIR,
     CONFIG_FILE,
     FORMAT,
     MODEL_DIR,
+    LoadedState,
     RunFolderError,
     checkpoints,
     is_legacy,
@@ -83,7 +96,8 @@ from coordpf_env.scenario import (
 CONFIG_DIR = FsPath(__file__).with_name("configs")
 EVAL_LOG = "eval_log.jsonl"
 #: config keys under which new keys may be added (keyword arguments passed through)
-OPEN_SECTIONS = ("ppo", "ppo.policy_kwargs")
+OPEN_SECTIONS = ("ppo", "ppo.policy_kwargs", "sac", "sac.policy_kwargs")
+ALGO_CONFIG_DIR = CONFIG_DIR / "algo"
 
 
 # --------------------------------------------------------------------------- config
@@ -137,8 +151,9 @@ def load_config(scenario: str | None = None, config_file: str | FsPath | None = 
         scenario: preset whose ``configs/<scenario>.json`` overlays the defaults.
         config_file: a JSON file overlaid next.
         sets: ``key.sub=value`` strings overlaid next.
-        **flags: top-level keys (``timesteps``, ``seed``, ``out``, ``n_worlds``,
-            ``curriculum``, ``torch_threads``); None values are ignored.
+        **flags: top-level keys (``algorithm``, ``timesteps``, ``seed``, ``out``,
+            ``n_worlds``, ``curriculum``, ``residual``, ``torch_threads``); None values
+            are ignored.
     """
     cfg = _read_json(CONFIG_DIR / "default.json")
     name = scenario if scenario is not None else cfg["scenario"]
@@ -148,12 +163,20 @@ def load_config(scenario: str | None = None, config_file: str | FsPath | None = 
     if preset_file.is_file():
         cfg = _merge(cfg, _read_json(preset_file))
     cfg["scenario"] = name
+    algorithm = flags.get("algorithm")
+    if algorithm is not None:
+        get_algorithm(algorithm)
+        algo_file = ALGO_CONFIG_DIR / f"{algorithm}.json"
+        if algo_file.is_file():
+            cfg = _merge(cfg, _read_json(algo_file))
     if config_file is not None:
         cfg = _merge(cfg, _read_json(FsPath(config_file)))
     for item in sets:
         cfg = _merge(cfg, parse_set(item))
     cfg = _merge(cfg, {k: v for k, v in flags.items() if v is not None})
     check_config(cfg)
+    spec = ResidualSpec.from_json(cfg["residual"])  # the scale written out explicitly
+    cfg["residual"] = None if spec is None else spec.to_json()
     return cfg
 
 
@@ -170,6 +193,10 @@ def check_config(cfg: Mapping[str, Any]) -> None:
         _check_int(cfg, key, lo)
     for key, lo in (("freq", 0), ("episodes", 1), ("seed", 0)):
         _check_int(cfg["eval"], key, lo, "eval.")
+    get_algorithm(cfg["algorithm"])
+    if ResidualSpec.from_json(cfg["residual"]) is not None and cfg["minimal_obs"]:
+        raise ValueError("config residual needs the full observation (the reference reads "
+                         "v, kappa, v_d, ...); minimal_obs must be false")
     for key in ("progress_bar", "tensorboard", "minimal_obs", "stagger"):
         if not isinstance(cfg[key], bool):
             raise ValueError(f"config {key} must be true or false, got {cfg[key]!r}")
@@ -251,7 +278,7 @@ def termination_penalty(cfg: Mapping[str, Any]) -> float:
     """
     value = cfg["termination_penalty"]
     if value == "auto":
-        gamma = float(cfg["ppo"].get("gamma", 0.99))
+        gamma = float(cfg[cfg["algorithm"]].get("gamma", 0.99))
         worst = max(sum(dataclasses.astuple(scenario_from_entry(e).reward))
                     for e in training_entries(cfg))
         return worst / (1.0 - gamma)
@@ -301,44 +328,19 @@ def versions() -> dict[str, str]:
             "numpy": np.__version__, "python": platform.python_version()}
 
 
-#: PPO arguments coordpf sets itself (not configurable through ``ppo.*``)
-SET_BY_COORDPF = ("policy", "env", "seed", "device", "tensorboard_log", "verbose",
-                  "_init_setup_model")
-#: ActorCriticPolicy arguments PPO passes itself
-POLICY_SET_BY_PPO = ("observation_space", "action_space", "lr_schedule", "use_sde")
-
-
-def _unknown_keys(given: Sequence[str], allowed: Sequence[str], where: str) -> None:
-    import difflib
-
-    for key in given:
-        if key not in allowed:
-            close = difflib.get_close_matches(key, allowed, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ValueError(f"unknown config key {where + key!r}{hint}; allowed: "
-                             f"{sorted(allowed)}")
+def check_algorithm_kwargs(cfg: Mapping[str, Any]) -> None:
+    """The config section of ``cfg["algorithm"]`` against its SB3 class, policy and value
+    rules (:meth:`agents.algorithms.Algorithm.check_kwargs`; ValueError naming the key)."""
+    algo = get_algorithm(cfg["algorithm"])
+    algo.check_kwargs(cfg[algo.name])
 
 
 def check_ppo_kwargs(cfg: Mapping[str, Any]) -> None:
-    """``ppo.*`` against ``PPO.__init__``'s parameters, ``ppo.policy_kwargs.*`` against
-    ``ActorCriticPolicy.__init__``'s (raises ValueError naming the key)."""
-    import inspect
+    """``ppo.*`` and ``ppo.policy_kwargs.*`` (see :func:`check_algorithm_kwargs`)."""
+    SB3_ALGORITHMS["ppo"].check_kwargs(cfg["ppo"])
 
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.policies import ActorCriticPolicy
 
-    ppo = cfg["ppo"]
-    if not isinstance(ppo, Mapping):
-        raise ValueError(f"config ppo must be an object, got {ppo!r}")
-    allowed = [k for k in inspect.signature(PPO.__init__).parameters
-               if k not in ("self", *SET_BY_COORDPF)]
-    _unknown_keys(list(ppo), allowed, "ppo.")
-    pk = ppo.get("policy_kwargs") or {}
-    if not isinstance(pk, Mapping):
-        raise ValueError(f"config ppo.policy_kwargs must be an object, got {pk!r}")
-    allowed_pk = [k for k in inspect.signature(ActorCriticPolicy.__init__).parameters
-                  if k not in ("self", *POLICY_SET_BY_PPO)]
-    _unknown_keys(list(pk), allowed_pk, "ppo.policy_kwargs.")
+_unknown_keys = unknown_keys
 
 
 def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
@@ -346,7 +348,10 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
     from stable_baselines3.common.callbacks import BaseCallback
 
     from agents.evaluate import evaluate
-    from agents.policies import PPOPolicy
+    from agents.policies import TrainedPolicy
+    from agents.residual import Residual
+
+    spec = ResidualSpec.from_json(cfg["residual"])
 
     class FormationEvalCallback(BaseCallback):
         """Every ``eval.freq`` timesteps: S7 metrics on seeded episodes, best model kept."""
@@ -355,6 +360,8 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
             super().__init__()
             self.freq = cfg["eval"]["freq"]
             self.scenarios = eval_scenarios(cfg)
+            self.residuals = [None if spec is None else Residual(spec, sc)
+                              for sc in self.scenarios]
             self.best = best
             self.next_at = 0
 
@@ -365,9 +372,10 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
                 self.evaluate_now()
 
         def evaluate_now(self) -> float:
-            policy = PPOPolicy(self.model, self.model.get_vec_normalize_env(), "training")
-            runs = [evaluate(policy, sc, cfg["eval"]["episodes"], cfg["eval"]["seed"],
-                             cfg["minimal_obs"]) for sc in self.scenarios]
+            norm = self.model.get_vec_normalize_env()
+            runs = [evaluate(TrainedPolicy(self.model, norm, "training", residual=res), sc,
+                             cfg["eval"]["episodes"], cfg["eval"]["seed"], cfg["minimal_obs"])
+                    for sc, res in zip(self.scenarios, self.residuals, strict=True)]
             episodes = [m for r in runs for m in r.episodes]
             keys = [k for k in episodes[0] if "/" not in k]  # fleet-level metrics
             mean = {k: float(np.mean([e[k] for e in episodes])) for k in keys}
@@ -378,8 +386,8 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
             score = mean["formation_rms"] if mean["terminated"] == 0.0 else float("inf")
             if score < self.best:
                 self.best = score
-                save_model_state(run / BEST_DIR, self.model, self.model.get_vec_normalize_env(),
-                                 optimizer=False,
+                save_model_state(run / BEST_DIR, self.model, norm, optimizer=False,
+                                 residual=cfg["residual"],
                                  extra={"eval_formation_rms": score, "selected_by":
                                         "mean eval formation_rms (episodes without "
                                         "termination)"})
@@ -406,12 +414,14 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
     return FormationEvalCallback()
 
 
-def _make_checkpoint_callback(run: FsPath, freq: int) -> Any:
+def _make_checkpoint_callback(run: FsPath, freq: int,
+                              residual: Mapping[str, Any] | None) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Checkpoints(BaseCallback):
-        """A training state every ``freq`` steps, at a rollout start (after an update), so
-        the weights, optimizer and normaliser match ``num_timesteps`` exactly."""
+        """A training state every ``freq`` steps, at a rollout start (after an update:
+        PPO's rollout, SAC's ``train_freq`` collection), so the weights, optimizer and
+        normaliser match ``num_timesteps`` exactly."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -424,7 +434,8 @@ def _make_checkpoint_callback(run: FsPath, freq: int) -> Any:
             n = self.model.num_timesteps
             if n >= self.next_at:
                 save_model_state(run / CHECKPOINT_DIR / f"step_{n}", self.model,
-                                 self.model.get_vec_normalize_env(), optimizer=True)
+                                 self.model.get_vec_normalize_env(), optimizer=True,
+                                 residual=residual)
                 while self.next_at <= n:
                     self.next_at += freq
 
@@ -473,7 +484,8 @@ def check_out(run: FsPath, overwrite: bool) -> None:
 
 
 def rollout_total(start: int, target: int, rollout: int) -> int:
-    """The step count PPO stops at: it trains whole rollouts until ``>= target``."""
+    """The step count training stops at: whole iterations (PPO rollouts, SAC
+    ``train_freq`` collections) of ``rollout`` agent-steps until ``>= target``."""
     remaining = max(0, target - start)
     return start + -(-remaining // rollout) * rollout
 
@@ -492,15 +504,66 @@ def _read_record(run: FsPath) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- training
-def train_ppo(config: Mapping[str, Any], resume: bool = False,
-              timesteps: int | None = None, overwrite: bool = False,
-              command: Sequence[str] | None = None,
-              log: Callable[[str], None] = print) -> FsPath:
-    """Train (or resume) PPO as configured; returns the run folder.
+def build_env(cfg: Mapping[str, Any]) -> Any:
+    """The training env stack: native vec env, residual wrapper (when configured),
+    VecMonitor (episode stats of the env's own reward), termination penalty, VecNormalize."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.vec_env import ResidualVecEnv
+
+    venv = make_vec_env(cfg)
+    spec = ResidualSpec.from_json(cfg["residual"])
+    if spec is not None:
+        venv = ResidualVecEnv(venv, spec)
+    venv = VecMonitor(venv)
+    penalty = termination_penalty(cfg)
+    if penalty > 0:
+        venv = penalise_terminations(venv, penalty)
+    gamma = cfg[cfg["algorithm"]].get("gamma", 0.99)
+    return VecNormalize(venv, gamma=gamma, **cfg["vecnormalize"])
+
+
+def build_model(cfg: Mapping[str, Any], env: Any, tensorboard_log: str | None = None) -> Any:
+    """A fresh SB3 model of ``cfg["algorithm"]`` on ``env`` (ValueError if SB3 refuses it)."""
+    algo = get_algorithm(cfg["algorithm"])
+    kwargs = copy.deepcopy(cfg[algo.name])
+    try:
+        return algo.model_class()("MlpPolicy", env, seed=cfg["seed"], device=cfg["device"],
+                                  tensorboard_log=tensorboard_log, verbose=0, **kwargs)
+    except (TypeError, ValueError, AssertionError) as err:
+        raise ValueError(f"config {algo.name} {kwargs}: {algo.name.upper()} refuses it: "
+                         f"{err}") from None
+
+
+def restore_state(model: Any, env: Any, state: LoadedState, algo: Algorithm) -> None:
+    """Load a training state (weights, optimisers, training fields, normaliser, step
+    count) into a freshly built ``model`` and its VecNormalize ``env``."""
+    if state.algorithm != algo.name:
+        raise RunFolderError(f"{state.path}: a {state.algorithm} state cannot resume a "
+                             f"{algo.name} model")
+    policy = state.build_policy()
+    try:
+        model.policy.load_state_dict(policy.state_dict())
+        algo.restore(model, state.optimizer or {}, state.meta)
+    except (RuntimeError, ValueError, KeyError) as err:
+        raise RunFolderError(f"{state.path}: the saved state does not fit the config's "
+                             f"policy ({str(err).splitlines()[0]})") from None
+    if state.normalizer is not None:
+        state.normalizer.apply_to(env)
+    model.num_timesteps = state.num_timesteps
+
+
+def train(config: Mapping[str, Any], resume: bool = False,
+          timesteps: int | None = None, overwrite: bool = False,
+          command: Sequence[str] | None = None,
+          log: Callable[[str], None] = print) -> FsPath:
+    """Train (or resume) ``config["algorithm"]`` (PPO by default) as configured; returns
+    the run folder.
 
     Args:
         config: a resolved config (:func:`load_config`) or a partial one, which is
-            overlaid on the defaults of its ``scenario``; ``out`` must be set.
+            overlaid on the defaults of its ``scenario`` and ``algorithm``; ``out`` must
+            be set.
         resume: continue ``out`` from its newest complete state with its saved config.
         timesteps: on resume, the new total (default: the saved run's).
         overwrite: replace an existing run folder ``out``.
@@ -508,12 +571,11 @@ def train_ppo(config: Mapping[str, Any], resume: bool = False,
         log: where progress lines go.
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     partial = dict(config)
-    cfg = load_config(partial.pop("scenario", None), None, ())
+    cfg = load_config(partial.pop("scenario", None), None, (),
+                      algorithm=partial.get("algorithm"))
     cfg = _merge(cfg, partial)
     check_config(cfg)
     if cfg["out"] is None:
@@ -527,8 +589,13 @@ def train_ppo(config: Mapping[str, Any], resume: bool = False,
             raise UsageError("--resume and --overwrite exclude each other")
         record = _read_record(run)
         saved_cfg = record["config"]
+        saved_algo = saved_cfg.get("algorithm", "ppo")
+        if saved_algo != cfg["algorithm"]:
+            raise UsageError(f"{str(run)!r} is a {saved_algo} run; resume it with "
+                             f"coordpf train {saved_algo} --resume")
         # keys added to the defaults since the run was saved take their default values
-        cfg = _merge(load_config(saved_cfg.get("scenario"), None, ()), saved_cfg)
+        cfg = _merge(load_config(saved_cfg.get("scenario"), None, (), algorithm=saved_algo),
+                     saved_cfg)
         cfg["out"] = str(run)  # the folder may have moved since
         if timesteps is not None:
             cfg["timesteps"] = timesteps
@@ -540,44 +607,27 @@ def train_ppo(config: Mapping[str, Any], resume: bool = False,
         state = newest_training_state(run)
     else:
         check_out(run, overwrite)
-    check_ppo_kwargs(cfg)
+    algo = get_algorithm(cfg["algorithm"])
+    algo.check_kwargs(cfg[algo.name])
     torch.set_num_threads(cfg["torch_threads"])
 
-    venv = VecMonitor(make_vec_env(cfg))  # episode stats of the env's own reward
-    penalty = termination_penalty(cfg)
-    if penalty > 0:
-        venv = penalise_terminations(venv, penalty)
-    tb = str(run / "tb") if cfg["tensorboard"] else None
-    ppo_kwargs = copy.deepcopy(cfg["ppo"])
-    env = VecNormalize(venv, gamma=ppo_kwargs.get("gamma", 0.99), **cfg["vecnormalize"])
-    try:
-        model = PPO("MlpPolicy", env, seed=cfg["seed"], device=cfg["device"],
-                    tensorboard_log=tb, verbose=0, **ppo_kwargs)
-    except (TypeError, ValueError, AssertionError) as err:
-        raise ValueError(f"config ppo {ppo_kwargs}: PPO refuses it: {err}") from None
+    env = build_env(cfg)
+    model = build_model(cfg, env, str(run / "tb") if cfg["tensorboard"] else None)
     start = 0
     if state is not None:
-        policy = state.build_policy()
-        try:
-            model.policy.load_state_dict(policy.state_dict())
-            model.policy.optimizer.load_state_dict(state.optimizer or {})
-        except (RuntimeError, ValueError, KeyError) as err:
-            raise RunFolderError(f"{state.path}: the saved state does not fit the config's "
-                                 f"policy ({str(err).splitlines()[0]})") from None
-        if state.normalizer is not None:
-            state.normalizer.apply_to(env)
+        restore_state(model, env, state, algo)
         start = state.num_timesteps
-        model.num_timesteps = start
-        model._n_updates = int(state.meta.get("n_updates", 0))
         env.seed(cfg["seed"] + start)
         log(f"coordpf train: resuming {run} from {state.path.relative_to(run)} "
             f"({start:,} steps)")
-    rollout = model.n_steps * env.num_envs
-    total = rollout_total(start, cfg["timesteps"], rollout)
+        note = algo.on_resume(model, start)
+        if note:
+            log(note)
+    iteration = algo.iteration_steps(model)
+    total = rollout_total(start, cfg["timesteps"], iteration)
     if total != max(start, cfg["timesteps"]):
-        log(f"coordpf train: --timesteps {cfg['timesteps']:,} rounds up to {total:,} (whole "
-            f"rollouts of n_steps {model.n_steps} x {env.num_envs} slots = {rollout:,} "
-            "agent-steps)")
+        log(f"coordpf train: --timesteps {cfg['timesteps']:,} rounds up to {total:,} "
+            f"({algo.iteration_text(model)})")
 
     # the model is built and the config checked: only now is the run folder written
     if state is not None:
@@ -594,7 +644,8 @@ def train_ppo(config: Mapping[str, Any], resume: bool = False,
 
             shutil.rmtree(run)
         run.mkdir(parents=True, exist_ok=True)
-        record = {"format": FORMAT, "config": cfg, "versions": versions(), "seed": cfg["seed"],
+        record = {"format": FORMAT, "algorithm": algo.name, "residual": cfg["residual"],
+                  "config": cfg, "versions": versions(), "seed": cfg["seed"],
                   "command": command, "started": now, "resumes": [],
                   "scenarios": [scenario_dict(scenario_from_entry(e))
                                 for e in training_entries(cfg)]}
@@ -603,34 +654,50 @@ def train_ppo(config: Mapping[str, Any], resume: bool = False,
     callbacks = [_make_eval_callback(cfg, run, _best_so_far(run) if resume else float("inf"),
                                      cfg["eval"]["at_start"] and not resume)]
     if cfg["checkpoint_freq"] > 0:
-        callbacks.append(_make_checkpoint_callback(run, cfg["checkpoint_freq"]))
+        callbacks.append(_make_checkpoint_callback(run, cfg["checkpoint_freq"],
+                                                   cfg["residual"]))
     remaining = cfg["timesteps"] - start
     if remaining > 0:
         model.learn(remaining, callback=CallbackList(callbacks), progress_bar=cfg["progress_bar"],
-                    reset_num_timesteps=state is None, tb_log_name="PPO")
-    save_model_state(run / MODEL_DIR, model, env, optimizer=True,
-                     extra={"n_updates": int(model._n_updates)})
+                    reset_num_timesteps=state is None, tb_log_name=algo.name.upper())
+    save_model_state(run / MODEL_DIR, model, env, optimizer=True, residual=cfg["residual"])
     env.close()
     return run
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of ``coordpf train ppo`` (the algorithm is ``main``'s first argument)."""
-    p = CommandParser(prog="coordpf train ppo",
-                      description="Train PPO (parameter sharing) on a coordpf scenario.",
+def train_ppo(config: Mapping[str, Any], **kwargs: Any) -> FsPath:
+    """:func:`train` with PPO (keyword arguments as :func:`train`'s)."""
+    return train({**config, "algorithm": "ppo"}, **kwargs)
+
+
+def train_sac(config: Mapping[str, Any], **kwargs: Any) -> FsPath:
+    """:func:`train` with SAC (keyword arguments as :func:`train`'s)."""
+    return train({**config, "algorithm": "sac"}, **kwargs)
+
+
+def build_parser(algorithm: str = "ppo") -> argparse.ArgumentParser:
+    """The parser of ``coordpf train ALGORITHM`` (the algorithm is ``main``'s first argument)."""
+    upper = algorithm.upper()
+    p = CommandParser(prog=f"coordpf train {algorithm}",
+                      description=f"Train {upper} (parameter sharing) on a coordpf scenario.",
                       epilog="Run folders hold data files only (no pickle); legacy SB3 folders "
                              "cannot be resumed (convert: python -m agents.convert_legacy).")
     p.add_argument("--scenario", default=None, help=f"preset, one of {sorted(SCENARIOS)}")
     p.add_argument("--timesteps", type=int, default=None,
-                   help="total agent-steps (rounded up to whole rollouts, printed)")
+                   help="total agent-steps (rounded up to whole iterations, printed)")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--out", default=None, help="run folder (new or empty), e.g. runs/paper")
     p.add_argument("--config", default=None, help="JSON file overlaid on the preset's config")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config entry, e.g. ppo.learning_rate=1e-4 (repeatable)")
+                   help=f"override a config entry, e.g. {algorithm}.learning_rate=1e-4 "
+                        "(repeatable)")
     p.add_argument("--curriculum", default=None,
                    help="comma-separated presets trained together, e.g. line,circle,sine")
     p.add_argument("--n-worlds", type=int, default=None, help="worlds per scenario")
+    p.add_argument("--residual", default=None, metavar="REFERENCE",
+                   help="learn a correction on a reference controller (lyapunov); the "
+                        "applied action is clip(reference + scale * learned, -1, 1), scale "
+                        "from residual.scale (default 0.3)")
     p.add_argument("--torch-threads", type=int, default=None, help="torch threads (default 1)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--resume", action="store_true",
@@ -641,26 +708,38 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main_ppo(argv: Sequence[str]) -> int:
-    """``coordpf train ppo ...``."""
-    args = build_parser().parse_args(list(argv))
+def main_sb3(algorithm: str, argv: Sequence[str]) -> int:
+    """``coordpf train ppo|sac ...``."""
+    args = build_parser(algorithm).parse_args(list(argv))
     curriculum = None if args.curriculum is None else [c for c in args.curriculum.split(",") if c]
+    residual = None if args.residual is None else {"policy": args.residual}
 
     def body() -> int:
-        cfg = load_config(args.scenario, args.config, args.set, timesteps=args.timesteps,
-                          seed=args.seed, out=args.out, curriculum=curriculum,
-                          n_worlds=args.n_worlds, torch_threads=args.torch_threads)
+        cfg = load_config(args.scenario, args.config, args.set, algorithm=algorithm,
+                          timesteps=args.timesteps, seed=args.seed, out=args.out,
+                          curriculum=curriculum, n_worlds=args.n_worlds, residual=residual,
+                          torch_threads=args.torch_threads)
         needed = ["torch", "stable_baselines3"]
         needed += ["tensorboard"] if cfg["tensorboard"] else []
         needed += ["tqdm", "rich"] if cfg["progress_bar"] else []
         require(needed, "training")
-        run = train_ppo(cfg, resume=args.resume, timesteps=args.timesteps,
-                        overwrite=args.overwrite, command=["coordpf", "train", "ppo", *argv])
+        run = train(cfg, resume=args.resume, timesteps=args.timesteps,
+                    overwrite=args.overwrite, command=["coordpf", "train", algorithm, *argv])
         watch = f" (watch: tensorboard --logdir {run / 'tb'})" if (run / "tb").is_dir() else ""
         print(f"coordpf train: run saved in {run}{watch}")
         return 0
 
     return run_command("coordpf train", body, args.debug)
+
+
+def main_ppo(argv: Sequence[str]) -> int:
+    """``coordpf train ppo ...``."""
+    return main_sb3("ppo", argv)
+
+
+def main_sac(argv: Sequence[str]) -> int:
+    """``coordpf train sac ...``."""
+    return main_sb3("sac", argv)
 
 
 def main_rllib(argv: Sequence[str]) -> int:
@@ -671,7 +750,8 @@ def main_rllib(argv: Sequence[str]) -> int:
 
 
 #: ``coordpf train ALGO ...``: algorithm name -> its entry point (argv after the name)
-ALGORITHMS: dict[str, Callable[[Sequence[str]], int]] = {"ppo": main_ppo, "rllib": main_rllib}
+ALGORITHMS: dict[str, Callable[[Sequence[str]], int]] = {"ppo": main_ppo, "sac": main_sac,
+                                                         "rllib": main_rllib}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

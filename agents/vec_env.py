@@ -32,6 +32,8 @@ values stored by ``set_attr`` for that slot, then its block's (``task``,
 ``scenario``, ``render_mode``, ``n_vehicles``, ``num_worlds``...), then the
 task's. ``env_method("render", indices=k)`` draws slot k's world; the structural
 attributes above cannot be set (the slots share one simulation).
+
+:class:`ResidualVecEnv` wraps it for residual training (:mod:`agents.residual`).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnv,
     VecEnvIndices,
@@ -48,6 +51,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
+from agents.residual import Residual, ResidualSpec
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import ACTION_DIM, FleetTask, check_action
 from coordpf_env.validate import (
@@ -345,3 +349,48 @@ class CoordPFVecEnv(VecEnv):
                 frame = self._render_world(bi, w)
                 out.extend([frame] * b.n_vehicles)
         return out
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """Residual training (:mod:`agents.residual`) on a :class:`CoordPFVecEnv`: it takes the
+    learned actions and steps the env with ``compose(reference(obs), learned, scale)``.
+
+    Args:
+        venv: the native vec env (not wrapped: the reference needs raw observations and
+            the slots' blocks).
+        spec: the residual spec; each curriculum block gets its own reference.
+    """
+
+    def __init__(self, venv: Any, spec: ResidualSpec) -> None:
+        if not isinstance(venv, CoordPFVecEnv):
+            raise ValueError(f"ResidualVecEnv wraps a CoordPFVecEnv directly (it needs raw "
+                             f"observations), got {type(venv).__name__}")
+        if venv.minimal_obs:
+            raise ValueError("residual training needs the full observation (the reference "
+                             "reads v, kappa, v_d, ...); set minimal_obs to false")
+        super().__init__(venv)
+        self.residual_spec = spec  # not 'spec': VecMonitor reads venv.spec (gym's EnvSpec)
+        self.residuals = [(b.offset, b.stop, Residual(spec, b.scenario)) for b in venv.blocks]
+        self._obs: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        obs = self.venv.reset()
+        self._obs = np.asarray(obs)
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self._obs is None:
+            raise RuntimeError("call reset() before stepping the residual vec env")
+        learned = np.asarray(actions, dtype=np.float32)
+        if learned.shape != (self.num_envs, ACTION_DIM):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {ACTION_DIM}) (one "
+                             f"row per slot), got {learned.shape}")
+        applied = np.empty_like(learned)
+        for start, stop, residual in self.residuals:
+            applied[start:stop] = residual.apply(self._obs[start:stop], learned[start:stop])
+        self.venv.step_async(applied)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rew, done, infos = self.venv.step_wait()
+        self._obs = np.asarray(obs)  # a finished world's slots: the new episode's first obs
+        return obs, rew, done, infos
