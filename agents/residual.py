@@ -77,13 +77,15 @@ class ResidualSpec:
 
     @classmethod
     def from_json(cls, doc: Any) -> ResidualSpec | None:
-        """A spec from a config / state.json value (None: not residual)."""
+        """A spec from a config / state.json value (None, or ``policy`` null: not residual)."""
         if doc is None:
             return None
         if not isinstance(doc, Mapping) or "policy" not in doc or set(doc) - {"policy", "scale"}:
             raise ValueError(f"residual must be null or an object with 'policy' (one of "
-                             f"{sorted(REFERENCES)}) and optional 'scale' in (0, "
-                             f"{SCALE_MAX:g}], got {doc!r}")
+                             f"{sorted(REFERENCES)}, or null: off) and optional 'scale' in "
+                             f"(0, {SCALE_MAX:g}], got {doc!r}")
+        if doc["policy"] is None:
+            return None
         return cls(doc["policy"], doc.get("scale", DEFAULT_SCALE))
 
     def to_json(self) -> dict[str, Any]:
