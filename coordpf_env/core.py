@@ -11,7 +11,8 @@ Dynamics (one vector field for every vehicle):
     sigma' = s_dot / (1 - d_i kappa(sigma)),  s_dot = k1 s_e + v cos psi_e   (S2, S3)
 integrated by fixed-step RK4 with the command held over the control period,
 ``substeps`` sub-steps per period. Commands are clipped to the limits; v is kept in
-[0, v_max] (the acceleration is cut at a bound it pushes against).
+[0, v_max] (the acceleration is cut at a bound it pushes against). The dynamic models
+of S9 (``_step_dynamic``) have their own rates and speed bounds (:mod:`coordpf_env.vehicles`).
 
 Every method broadcasts over the leading (worlds, vehicles) shape; the single-world
 PettingZoo env, the Gymnasium adapters and the SB3 vector env are views of this.
@@ -142,12 +143,44 @@ class FleetCore:
         #: physical magnitude of the two normalised action components
         self.input_max = ((self.a_max, self.r_max) if self.kinematic
                           else self.vehicle.input_bounds())
+        self._speed_bounds()
         low, high = self._observation_bounds()
         #: float32-exact observation bounds of the full layout (len(obs_names),)
         self.obs_low: FloatArray = low.astype(np.float32).astype(np.float64)
         self.obs_high: FloatArray = high.astype(np.float32).astype(np.float64)
         self._fixed_sigma = (self._project_fixed_start(scenario.start)
                              if isinstance(scenario.start, FixedStart) else None)
+
+    def _speed_bounds(self) -> None:
+        """The speed bounds every box is derived from (S1; S9: the model's
+        :meth:`~coordpf_env.vehicles.VehicleModel.motion_bounds`, not ``limits.v_max``,
+        since force and damping, not the limits, set a dynamic model's top speed).
+
+        Each bound of a dynamic model is widened by its rate times the sub-step h (an RK4
+        stage passes a bound by at most that). Sets ``surge_range`` (the state row v),
+        ``speed_range`` (the observed speed: v_t), ``ground_speed`` (the largest
+        water-relative speed |R(psi) [u, v]|) and ``model_bounds`` (the bounds of the S9
+        observation fields r, sway, beta).
+        """
+        sc = self.scenario
+        h = sc.dt / sc.substeps
+        self.model_bounds: dict[str, float] = {}
+        if self.kinematic:  # S1: v in [0, v_max]; an RK4 stage passes v_max by a_max h
+            self.surge_range = self.speed_range = (0.0, self.v_max)
+            self.ground_speed = self.v_max + self.a_max * h
+            return
+        b = self.vehicle.motion_bounds(self.v_max)  # every start speed is <= v_max
+        surge = b.speed + b.speed_rate * h
+        self.surge_range = (-surge, surge)  # a reversing thrust drives it backwards
+        self.model_bounds = {"r": b.yaw_rate + b.yaw_accel * h, "beta": math.pi}
+        if isinstance(self.vehicle, AUV3DOF):
+            sway = b.sway + b.sway_rate * h
+            self.model_bounds["sway"] = sway
+            self.ground_speed = math.hypot(surge, sway)
+            self.speed_range = (0.0, self.ground_speed)  # v_t = |(u, v)|
+        else:
+            self.ground_speed = surge
+            self.speed_range = self.surge_range  # the unicycle's v_t is its signed v
 
     # ------------------------------------------------------------------ start
     def _project_fixed_start(self, start: FixedStart) -> FloatArray:
@@ -498,7 +531,8 @@ class FleetCore:
         kap = max(float(np.max(np.abs(own.kappa))) * 1.05, 0.01)
         dkap = max(float(np.max(np.abs(own.dkappa))) * 1.05, 0.01)
         pos = 2.0 * sc.corridor
-        s_dot = sc.k1 * pos + self.v_max
+        speed_lo, speed_hi = self.speed_range
+        s_dot = sc.k1 * pos + max(-speed_lo, speed_hi)
         stretch_max = float(np.max(own.stretch))
         v1 = self.leader_speed
         ff = (float(np.max(np.abs(self.d[:, None] * base.dkappa))) * v1.max_speed**2
@@ -508,9 +542,9 @@ class FleetCore:
             ds = float(np.max(self.lap)) / 2.0
         else:
             ds = DELTA_S_BOUND_OPEN
-        high = np.array([pos, pos, np.pi, ds, self.v_max, kap, dkap, s_dot, self.v_max, v_d_dot])
+        high = np.array([pos, pos, np.pi, ds, speed_hi, kap, dkap, s_dot, self.v_max, v_d_dot])
         low = -high
-        low[OBS_NAMES.index("v")] = 0.0
+        low[OBS_NAMES.index("v")] = speed_lo
         low[OBS_NAMES.index("v_d")] = 0.0
         extra_low, extra_high = [], []
         for name in self.extras:
@@ -520,7 +554,7 @@ class FleetCore:
                 extra_low.append(0.0)
                 extra_high.append(sc.horizon + link.latency + link.period + sc.dt)
             else:  # S9 fields
-                bound = {"r": 2.0 * self.r_max, "sway": self.v_max, "beta": np.pi}[name]
+                bound = self.model_bounds[name]
                 extra_low.append(-bound)
                 extra_high.append(bound)
         return np.concatenate([low, extra_low]), np.concatenate([high, extra_high])
@@ -531,12 +565,12 @@ class FleetCore:
         The intersection of two boxes, each holding every position an episode can reach:
 
         - start + drive: the start positions (every position a random start can draw)
-          widened by the farthest drive of a horizon, (v_max + a_max h + |w|_max) *
-          horizon (an RK4 stage's speed can pass v_max by a_max h, h the sub-step; a
-          current (S8a) adds at most its largest speed).
+          widened by the farthest drive of a horizon, (ground_speed + |w|_max) * horizon
+          (``ground_speed`` of :meth:`_speed_bounds`: v_max + a_max h for S1, the
+          model's motion bounds for S9; a current (S8a) adds at most its largest speed).
         - path + corridor: while an episode runs, each vehicle is within sqrt(2) *
           corridor of its target (|s_e|, |y_e| <= corridor), and the target's baseline
-          arc length moves at |sigma'| <= (k1 (corridor + 2 step) + v_max) / min(1 - d
+          arc length moves at |sigma'| <= (k1 (corridor + 2 step) + |v|_max) / min(1 - d
           kappa) (S2, S3), ``step`` one control period's drive. So the targets lie on the
           own paths sampled over the start sigma range widened by that rate times the
           horizon (a closed path: one lap covers it); the box of those samples, widened
@@ -544,9 +578,8 @@ class FleetCore:
           sample spacing, holds every vehicle.
         """
         sc = self.scenario
-        h = sc.dt / sc.substeps
         current = sc.conditions.current if sc.conditions is not None else None
-        speed = self.v_max + self.a_max * h + (current.max_speed() if current is not None else 0.0)
+        speed = self.ground_speed + (current.max_speed() if current is not None else 0.0)
         step = speed * sc.dt
         spacing = 0.05
         st = sc.start
@@ -565,7 +598,9 @@ class FleetCore:
             start_lo, start_hi = lo - cross, hi + cross
         reach = speed * sc.horizon
         stretch = min(min_stretch(self.path, d)[0] for d in self.d)
-        drift = (sc.k1 * (sc.corridor + 2.0 * step) + self.v_max) / stretch * sc.horizon
+        drift = (sc.k1 * (sc.corridor + 2.0 * step) + max(-self.speed_range[0],
+                                                           self.speed_range[1])
+                 ) / stretch * sc.horizon
         lo, hi, spacing = self._own_path_box(np.asarray(sig_lo) - drift,
                                              np.asarray(sig_hi) + drift)
         margin = math.sqrt(2.0) * sc.corridor + step + spacing / 2

@@ -133,7 +133,7 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
         self.action_spaces = {a: spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
                               for a in self.possible_agents}
         # poses: x, y in the box every position of an episode lies in (FleetCore.position_
-        # bounds), psi wrapped to (-pi, pi], v in [0, v_max]; all float32-exact
+        # bounds), psi wrapped to (-pi, pi], v in FleetCore.surge_range; all float32-exact
         self._pose_low, self._pose_high = self._pose_bounds()
         self.state_space = spaces.Box(
             low=np.concatenate([np.tile(self.task.obs_low, n), self._pose_low.astype(np.float32)]),
@@ -153,9 +153,13 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
         n = self.task.n_vehicles
         xy_low, xy_high = self.task.core.position_bounds()
         pi = float(np.float32(np.pi))  # float32(pi) > pi: holds every wrapped heading
-        low = np.repeat([xy_low[0], xy_low[1], -pi, 0.0], n)
-        high = np.repeat([xy_high[0], xy_high[1], pi, self.task.core.v_max], n)
-        return low, high.astype(np.float32).astype(np.float64)
+        v_low, v_high = self.task.core.surge_range  # S1: [0, v_max]; S9: the model's
+        low = np.repeat([xy_low[0], xy_low[1], -pi, v_low], n)
+        high = np.repeat([xy_high[0], xy_high[1], pi, v_high], n)
+        low32, high32 = low.astype(np.float32), high.astype(np.float32)  # round outwards
+        low32 = np.where(low32 > low, np.nextafter(low32, np.float32(-np.inf)), low32)
+        high32 = np.where(high32 < high, np.nextafter(high32, np.float32(np.inf)), high32)
+        return low32.astype(np.float64), high32.astype(np.float64)
 
     def _agent_index(self, agent: str) -> int:
         if agent not in self._index:
@@ -262,7 +266,7 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
         (N,) in agent order. Lies in the finite :attr:`state_space`: x and y are bounded
         by the box every position of an episode can reach
         (:meth:`~coordpf_env.core.FleetCore.position_bounds`: the start positions widened
-        by a horizon's drive at v_max, intersected with the own paths' reachable extent
+        by a horizon's drive at the top speed, intersected with the own paths' reachable extent
         widened by the corridor); values are clipped to the bounds (a no-op short of a
         non-finite state, which ends the episode and reads 0).
         """
@@ -343,7 +347,7 @@ clipped to the bounds, which depend on the scenario; for the ``paper`` preset
 ``state()`` is the global state for centralised critics: every agent's observation
 in agent order, then x, y [m], psi [rad] (wrapped to (-pi, pi]) and v [m/s] of every
 vehicle (float32, in the finite ``state_space``; the x, y bounds are the box every
-position of an episode can reach: the start widened by a horizon's drive at v_max,
+position of an episode can reach: the start widened by a horizon's drive at the top speed,
 intersected with the own paths' reachable extent widened by the corridor).
 
 ## Rewards

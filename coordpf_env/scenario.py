@@ -205,7 +205,8 @@ class Scenario:
             :class:`DynamicUnicycle` or :class:`AUV3DOF` instance, or one of the names
             ``"kinematic"`` (default), ``"dynamic_unicycle"``, ``"auv3dof"`` (default
             parameters). A dynamic model's top speed must exceed the largest reference
-            speed; ``limits`` then bounds only the speed (observation box, references).
+            speed; ``limits.v_max`` then bounds the start speeds and the references, and
+            the boxes follow the model's ``motion_bounds`` (force and damping set its speed).
         conditions: operating conditions (S8: current, sensing, actuation, the sigma_1
             link), a :class:`~coordpf_env.conditions.Conditions`; None (the default) is
             the paper's ideal world.

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -42,6 +42,7 @@ __all__ = [
     "AUV3DOF",
     "DynamicUnicycle",
     "Kinematic",
+    "MotionBounds",
     "VEHICLE_NAMES",
     "VehicleModel",
     "as_vehicle",
@@ -63,6 +64,19 @@ def _added_mass(unit: str) -> Any:  # hydrodynamic derivatives X_udot, Y_vdot, N
     return spec(Number(-PHYSICAL_MAX, 0.0, unit=unit))
 
 
+class MotionBounds(NamedTuple):
+    """Bounds on a dynamic model's velocities that hold for every input history within
+    the input bounds, from a start at rest in sway and yaw with |u| <= the start speed
+    (S9). Each ``*_rate`` bounds that velocity's time derivative inside the box."""
+
+    speed: float  # |u| [m/s]
+    sway: float  # |v| [m/s] (0 for the unicycle)
+    yaw_rate: float  # |r| [rad/s]
+    speed_rate: float  # |u'| [m/s^2]
+    sway_rate: float  # |v'| [m/s^2]
+    yaw_accel: float  # |r'| [rad/s^2]
+
+
 class VehicleModel:
     """Base of the models: the rows they add and the scale of their inputs."""
 
@@ -80,6 +94,11 @@ class VehicleModel:
     def top_speed(self) -> float:
         """Steady forward speed at full forward input (inf for the kinematic model) [m/s]."""
         return math.inf
+
+    def motion_bounds(self, start_speed: float) -> MotionBounds:  # pragma: no cover
+        """Velocity bounds under any admissible input from |u(0)| <= ``start_speed`` [m/s]
+        (a dynamic model's; the kinematic one is bounded by ``Scenario.limits``)."""
+        raise NotImplementedError
 
 
 @dataclass(frozen=True)
@@ -126,6 +145,14 @@ class DynamicUnicycle(VehicleModel):
 
     def top_speed(self) -> float:
         return self.force_max / self.d_v
+
+    def motion_bounds(self, start_speed: float) -> MotionBounds:
+        """Each of v' = (F - d_v v)/m, r' = (N - d_r r)/I decays towards its input's
+        steady value, so |v| <= max(|v(0)|, F_max/d_v) and |r| <= N_max/d_r (r(0) = 0)."""
+        speed = max(start_speed, self.top_speed())
+        yaw = self.torque_max / self.d_r
+        return MotionBounds(speed, 0.0, yaw, (self.force_max + self.d_v * speed) / self.mass,
+                            0.0, (self.torque_max + self.d_r * yaw) / self.inertia)
 
     def rates(self, v: FloatArray, r: FloatArray, force: FloatArray, torque: FloatArray
               ) -> tuple[FloatArray, FloatArray]:
@@ -228,6 +255,43 @@ class AUV3DOF(VehicleModel):
         """Straight-line steady surge speed at F = force_max: d_u(u) = F solved for u."""
         return _steady(self.d_u1, self.d_u2, self.force_max)
 
+    def motion_bounds(self, start_speed: float) -> MotionBounds:
+        """Bounds from the kinetic energy T = (m_u u^2 + m_v v^2 + m_r r^2)/2, tightened by
+        comparison on each axis (docs/maths.md, "S9 Vehicle models").
+
+        The Coriolis/Munk terms do no work (they cancel in T'), so T' = u F + r Gamma -
+        (u d_u(u) + v d_v(v) + r d_r(r)). T can grow only inside the set D where the
+        inputs' power beats the damping; in D each axis is boxed (|u| <= U_D with
+        u d_u(u) - |u| F_max <= G_r, the largest surplus r (Gamma_max - d_r(r)) of the yaw
+        axis, and so on), so T <= T_max = max(T(0), T(U_D, V_D, R_D)) for all time and
+        |u| <= sqrt(2 T_max / m_u) etc. Then each axis alone: a bound on the others bounds
+        its forcing (sway: m_u |u r|; yaw: Gamma_max + |m_u - m_v| |u v|; surge: F_max +
+        m_v |v r|), and its velocity cannot pass the damping's balance with that forcing;
+        iterated to a fixed point. Every bound holds for the continuous dynamics.
+        """
+        f, g = self.force_max, self.torque_max
+        d_u, d_v, d_r = (self.d_u1, self.d_u2), (self.d_v1, self.d_v2), (self.d_r1, self.d_r2)
+        surplus_u, surplus_r = _max_surplus(*d_u, f), _max_surplus(*d_r, g)
+        box_u = _power_balance(*d_u, f, surplus_r)
+        box_v = _power_balance(*d_v, 0.0, surplus_u + surplus_r)
+        box_r = _power_balance(*d_r, g, surplus_u)
+        energy = max(self.m_u * start_speed**2,
+                     self.m_u * box_u**2 + self.m_v * box_v**2 + self.m_r * box_r**2)
+        u, v, r = (math.sqrt(energy / m) for m in (self.m_u, self.m_v, self.m_r))
+        munk = abs(self.m_u - self.m_v)
+        for _ in range(100):
+            new = (min(u, max(start_speed, _steady(*d_u, f + self.m_v * v * r))),
+                   min(v, _steady(*d_v, self.m_u * u * r)),
+                   min(r, _steady(*d_r, g + munk * u * v)))
+            if new == (u, v, r):
+                break
+            u, v, r = new
+        return MotionBounds(
+            u, v, r,
+            (f + self.m_v * v * r + d_u[0] * u + d_u[1] * u * u) / self.m_u,
+            (self.m_u * u * r + d_v[0] * v + d_v[1] * v * v) / self.m_v,
+            (g + munk * u * v + d_r[0] * r + d_r[1] * r * r) / self.m_r)
+
     def damping(self, u: FloatArray, v: FloatArray, r: FloatArray
                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(d_u(u), d_v(v), d_r(r)): linear plus quadratic damping [N, N, N m]."""
@@ -253,6 +317,33 @@ def _steady(lin: float, quad: float, force: float) -> float:
     if quad == 0.0:
         return force / lin
     return (-lin + math.sqrt(lin * lin + 4.0 * quad * force)) / (2.0 * quad)
+
+
+def _max_surplus(lin: float, quad: float, force: float) -> float:
+    """max over x >= 0 of x (force - lin x - quad x^2): the most power an input of
+    magnitude ``force`` can put into one axis beyond its damping."""
+    if quad == 0.0:
+        return force * force / (4.0 * lin)
+    x = (-lin + math.sqrt(lin * lin + 3.0 * quad * force)) / (3.0 * quad)
+    return x * (force - lin * x - quad * x * x)
+
+
+def _power_balance(lin: float, quad: float, force: float, surplus: float) -> float:
+    """Largest x >= 0 with x (lin x + quad x^2 - force) <= surplus (bisection)."""
+    def excess(x: float) -> float:
+        return x * (lin * x + quad * x * x - force) - surplus
+
+    hi = max(1.0, _steady(lin, quad, force))
+    while excess(hi) <= 0.0:
+        hi *= 2.0
+    lo = 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if excess(mid) <= 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return hi
 
 
 _MODELS: dict[str, type[VehicleModel]] = {

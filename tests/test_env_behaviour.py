@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from baselines.lyapunov import LyapunovController, lyapunov_policy
-from coordpf_env.core import X, Y
+from coordpf_env.core import V, X, Y
 from coordpf_env.env import CoordPFParallelEnv, parallel_env
 from coordpf_env.metrics import CONVERGED_DELTA_S, CONVERGED_PSI_E, CONVERGED_Y_E
 from coordpf_env.render import make_snapshot, render_frame
@@ -136,6 +136,8 @@ def test_vectorised_soak_100k_steps() -> None:
             obs = res.obs
             for k in (X, Y):  # the raw positions, not the state() clipped to the bounds
                 assert np.all(res.state.q[k] >= xy_low[k]) and np.all(res.state.q[k] <= xy_high[k])
+            v_lo, v_hi = task.core.surge_range  # the raw speed (S9: the model's bounds)
+            assert np.all(res.state.q[V] >= v_lo) and np.all(res.state.q[V] <= v_hi)
             assert obs.dtype == np.float32
             assert np.all(np.isfinite(obs))
             assert np.all(obs >= task.obs_low) and np.all(obs <= task.obs_high)
