@@ -28,11 +28,18 @@ from typing import Any
 import numpy as np
 
 from baselines.lyapunov import LyapunovController, LyapunovGains
-from coordpf_env.commandline import CommandParser, check_output_dir, require, run_command
+from coordpf_env.commandline import (
+    CommandParser,
+    UsageError,
+    check_output_dir,
+    require,
+    run_command,
+)
 from coordpf_env.metrics import CONVERGED_DELTA_S, Trajectory, episode_metrics
 from coordpf_env.offset import OffsetPath
 from coordpf_env.scenario import SCENARIOS, Scenario, config_hash, get_scenario, scenario_dict
 from coordpf_env.simulate import simulate
+from coordpf_env.vehicles import Kinematic
 
 FIGURES = ("fig4_paths.png", "fig5_errors.png", "fig6_speeds.png", "fig7_delta_s.png")
 DPI = 130
@@ -79,7 +86,8 @@ def _path_sigma(scenario: Scenario, traj: Trajectory) -> np.ndarray:
     return np.linspace(lo - margin, hi + margin, 2001)
 
 
-def _fig_paths(scenario: Scenario, traj: Trajectory, out: FsPath) -> None:
+def _fig_paths(scenario: Scenario, traj: Trajectory, out: FsPath,
+               filename: str = "fig4_paths.png") -> None:
     from matplotlib.figure import Figure
 
     n = traj.x.shape[1]
@@ -115,7 +123,7 @@ def _fig_paths(scenario: Scenario, traj: Trajectory, out: FsPath) -> None:
     ax.set_title(f"Desired paths and trajectories ({scenario.name}; cf. paper fig. 4)")
     ax.grid(alpha=0.3)
     fig.legend(loc="outside lower center", ncol=2, fontsize=7)  # off the data
-    fig.savefig(out / "fig4_paths.png", dpi=DPI)
+    fig.savefig(out / filename, dpi=DPI)
 
 
 def _mark_convergence(axes: Any, t_conv: float) -> None:
@@ -265,6 +273,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args: Any, gains: LyapunovGains) -> int:
     scenario = get_scenario(args.scenario)
+    if not isinstance(scenario.vehicle, Kinematic):
+        raise UsageError(f"--scenario {args.scenario!r} has a dynamic vehicle model (S9); its "
+                         "figures come from `python -m baselines.dynamics_figures`")
     traj = simulate(scenario, LyapunovController(gains, limits=scenario.limits), seed=args.seed)
     metrics = episode_metrics(traj)
     out = FsPath(args.out)
