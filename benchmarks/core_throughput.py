@@ -11,9 +11,12 @@ Both use a counter-clockwise circle of radius 50 m (the ``paper`` path, whose sc
 geometry the loop writes out), random starts and uniformly random physical
 commands within the limits, drawn before timing.
 
+A second table times each vehicle model (SPEC S9: kinematic, dynamic_unicycle,
+auv3dof) on the same scenario, interleaved, with the ratio to the kinematic model.
+
 Usage::
 
-    python benchmarks/core_throughput.py          # full run (about 20 s)
+    python benchmarks/core_throughput.py          # full run (about 45 s)
     python benchmarks/core_throughput.py --quick  # smoke run (a few seconds)
 """
 
@@ -32,10 +35,13 @@ import numpy as np
 from coordpf_env.core import FleetCore, FleetState
 from coordpf_env.paths import Circle
 from coordpf_env.scenario import SCENARIOS, RandomStart, Scenario
+from coordpf_env.vehicles import VEHICLE_NAMES
 
 SIZES = ((1, 2), (16, 2), (256, 2), (1024, 4), (4096, 4))
 OFFSETS = {2: (0.0, 7.0), 4: (0.0, 7.0, -7.0, 14.0)}
 RESTART_EVERY = 100  # steps; random commands would otherwise wander far off the paths
+#: sizes of the per-model table (S9)
+MODEL_SIZES = ((1, 2), (256, 2), (4096, 4))
 
 
 def bench_scenario(n_vehicles: int) -> Scenario:
@@ -97,9 +103,30 @@ def to_lists(state: FleetState) -> list[list[list[float]]]:
 
 
 def commands(core: FleetCore, rng: np.random.Generator, steps: int) -> tuple[np.ndarray, ...]:
+    """Uniform random physical commands within the model's bounds (S1: a, r; S9: F, N)."""
     shape = (steps, core.num_worlds, core.n)
-    return (rng.uniform(-core.a_max, core.a_max, shape),
-            rng.uniform(-core.r_max, core.r_max, shape))
+    c0, c1 = core.input_max
+    return rng.uniform(-c0, c0, shape), rng.uniform(-c1, c1, shape)
+
+
+def model_table(budget: float, rounds: int) -> list[tuple[str, str, float, float]]:
+    """(size, model, median agent-steps/s, ratio to kinematic) of FleetCore.step per
+    vehicle model (S9), the models interleaved in each of ``rounds`` rounds so that the
+    machine's drift hits them alike."""
+    rng = np.random.default_rng(0)
+    out = []
+    for worlds, n in MODEL_SIZES:
+        cores = {m: FleetCore(replace(bench_scenario(n), vehicle=m), worlds)
+                 for m in VEHICLE_NAMES}
+        rates: dict[str, list[float]] = {m: [] for m in VEHICLE_NAMES}
+        for _ in range(rounds):
+            for m, core in cores.items():
+                rates[m].append(time_batched(core, rng, budget))
+        base = float(np.median(rates["kinematic"]))
+        for m in VEHICLE_NAMES:
+            med = float(np.median(rates[m]))
+            out.append((f"{worlds} x {n}", m, med, med / base))
+    return out
 
 
 def check_agreement(scenario: Scenario, steps: int = 20) -> float:
@@ -192,6 +219,13 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---:|---:|---:|---:|")
     for size, agents, batched, loop, ratio in rows:
         print(f"| {size} | {agents} | {batched:,.0f} | {loop:,.0f} | {ratio:,.1f}x |")
+    models = model_table(budget / 2, 1 if args.quick else 5)
+    print("\nPer vehicle model (S9; random commands within each model's bounds; median of "
+          f"{1 if args.quick else 5} interleaved rounds of {budget / 2} s per cell):\n")
+    print("| worlds x vehicles | model | agent-steps/s | vs kinematic |")
+    print("|---|---|---:|---:|")
+    for size, model, med, ratio in models:
+        print(f"| {size} | {model} | {med:,.0f} | {ratio:.2f}x |")
     print(f"\nMachine: {machine()}")
     return 0
 

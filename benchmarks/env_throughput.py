@@ -7,9 +7,12 @@ For N in {2, 4, 8} vehicles (a preset with N formation offsets; default ``sine``
 - ``FleetTask.step`` with one world (the env's step rules without the dict API);
 - ``FleetCore.step`` with one world and with ``--worlds`` worlds (the integrator only).
 
-Prints a markdown table and the machine it ran on. Usage::
+Then the same cells (N = 2) for each vehicle model (SPEC S9: kinematic,
+dynamic_unicycle, auv3dof), interleaved, with the ratio to the kinematic model.
+Prints markdown tables and the machine it ran on. Usage::
 
     python -m benchmarks.env_throughput [--preset sine] [--seconds 1.0] [--worlds 1024]
+                                        [--rounds 3] [--no-models]
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from baselines.lyapunov import lyapunov_policy
 from coordpf_env.env import CoordPFParallelEnv
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import FleetTask
+from coordpf_env.vehicles import VEHICLE_NAMES
 
 #: formation offsets per fleet size (within the S3/S4 limits of the line and sine presets)
 OFFSETS = {2: (0.0, 4.0), 4: (0.0, 4.0, -4.0, 8.0),
@@ -113,6 +117,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--preset", default="sine", help="scenario preset (line or sine)")
     parser.add_argument("--seconds", type=float, default=1.0, help="wall time per cell [s]")
     parser.add_argument("--worlds", type=int, default=1024, help="worlds of the batched core")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="interleaved rounds of the per-model table")
+    parser.add_argument("--no-models", action="store_true",
+                        help="skip the per-model table (S9)")
     args = parser.parse_args(argv)
     w = args.worlds
     print(f"env throughput, preset {args.preset!r} (horizon 1000 s, auto-reset), "
@@ -130,8 +138,40 @@ def main(argv: list[str] | None = None) -> int:
         core_w = core_rate(sc, w, args.seconds) * w
         print(f"| {n} | {env_random:,.0f} | {env_ref:,.0f} | {task1:,.0f} | {core1:,.0f} "
               f"| {core_w:,.0f} | {env_random / core1:.2f} |", flush=True)
+    if not args.no_models:
+        print(model_table(args.preset, args.seconds / 2, w, args.rounds))
     print(f"\nmachine: {machine()}")
     return 0
+
+
+def model_table(preset: str, seconds: float, worlds: int, rounds: int) -> str:
+    """Each vehicle model (S9) on ``preset`` with N = 2, interleaved over ``rounds``
+    rounds (medians; the ratios to the kinematic model are what to compare)."""
+    cells: dict[str, dict[str, list[float]]] = {m: {} for m in VEHICLE_NAMES}
+    for _ in range(rounds):
+        for m in VEHICLE_NAMES:
+            sc = get_scenario(preset, offsets=OFFSETS[2], along_offsets=None, horizon=1000.0,
+                              vehicle=m)
+            row = cells[m]
+            for key, value in (
+                    ("env random [steps/s]", env_rate(sc, seconds, controller=False)),
+                    ("env reference [steps/s]", env_rate(sc, seconds, controller=True)),
+                    ("FleetCore W=1 [steps/s]", core_rate(sc, 1, seconds)),
+                    (f"FleetCore W={worlds} [world-steps/s]",
+                     core_rate(sc, worlds, seconds) * worlds)):
+                row.setdefault(key, []).append(value)
+    keys = list(cells["kinematic"])
+    lines = [f"\nPer vehicle model (S9), N = 2, median of {rounds} interleaved rounds of "
+             f">= {seconds} s per cell; in brackets the ratio to the kinematic model "
+             "(reference: S5 law, backstepping for the dynamic models)\n",
+             "| model | " + " | ".join(keys) + " |",
+             "|---|" + "---|" * len(keys)]
+    base = {k: float(np.median(cells["kinematic"][k])) for k in keys}
+    for m in VEHICLE_NAMES:
+        vals = [float(np.median(cells[m][k])) for k in keys]
+        lines.append(f"| {m} | " + " | ".join(f"{v:,.0f} ({v / base[k]:.2f}x)"
+                                              for v, k in zip(vals, keys, strict=True)) + " |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
