@@ -49,7 +49,7 @@ from agents.run_folder import (
     is_state,
     read_state,
 )
-from coordpf_env.observation import MINIMAL_DIM, OBS_DIM, observation_names
+from coordpf_env.observation import MINIMAL_DIM, observation_names
 from coordpf_env.policy import Policy, RandomPolicy, ZeroPolicy
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.validate import check_seed, fail
@@ -322,9 +322,11 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
         return rllib
     # --- end rllib
     policy = load_ppo(path, trust=trust)
-    if policy.obs_dim not in (OBS_DIM, MINIMAL_DIM):
+    full, minimal = (len(observation_names(sc)), len(observation_names(sc, minimal=True)))
+    if policy.obs_dim not in (full, minimal):  # the scenario's layout (S8d, S9 extras)
         raise ValueError(f"PPO model {spec!r} has observation dimension {policy.obs_dim}; "
-                         f"coordpf observations have {OBS_DIM} (or {MINIMAL_DIM} minimal)")
+                         f"scenario {sc.name!r} observations have {full} (or {minimal} "
+                         "minimal)")
     return policy
 
 
