@@ -35,7 +35,7 @@ import numpy as np
 from coordpf_env.core import FleetCore, FleetState
 from coordpf_env.paths import Circle
 from coordpf_env.scenario import SCENARIOS, RandomStart, Scenario
-from coordpf_env.vehicles import VEHICLE_NAMES
+from coordpf_env.vehicles import VEHICLE_NAMES, as_vehicle
 
 SIZES = ((1, 2), (16, 2), (256, 2), (1024, 4), (4096, 4))
 OFFSETS = {2: (0.0, 7.0), 4: (0.0, 7.0, -7.0, 14.0)}
@@ -116,7 +116,7 @@ def model_table(budget: float, rounds: int) -> list[tuple[str, str, float, float
     rng = np.random.default_rng(0)
     out = []
     for worlds, n in MODEL_SIZES:
-        cores = {m: FleetCore(replace(bench_scenario(n), vehicle=m), worlds)
+        cores = {m: FleetCore(replace(bench_scenario(n), vehicle=as_vehicle(m)), worlds)
                  for m in VEHICLE_NAMES}
         rates: dict[str, list[float]] = {m: [] for m in VEHICLE_NAMES}
         for _ in range(rounds):
