@@ -12,7 +12,10 @@ here, so they accept the same names:
   scenario's control period and limits; ``"ilos:delta=5,sigma=0.3"`` overrides
   :class:`~baselines.ilos.ILOSGains`.
 - ``"zero"``: zero commands; ``"random"`` (``"random:seed=3"``): uniform actions.
-- ``"ppo"``: the shipped policy :data:`PRETRAINED`.
+- ``"ppo"``: the shipped policy :data:`PRETRAINED` (v0); the shipped v1 policies of
+  :data:`SHIPPED` by name (``"residual_ppo_v1"``, ``"residual_ppo_v1_harsh"``,
+  ``"residual_ppo_v1_auv"``: residual PPO on the reference law, issue 14; each folder's
+  README gives its training command and held-out numbers).
 - a run folder written by ``coordpf train ppo`` or ``coordpf train sac``, or one of
   its states (``best/``, ``model/``, ``checkpoints/step_<n>/``): a
   :class:`TrainedPolicy`. In a run folder the best state by evaluation formation
@@ -61,6 +64,12 @@ _G = TypeVar("_G")
 
 #: The shipped PPO policy (``"ppo"``).
 PRETRAINED = FsPath(__file__).resolve().parent / "pretrained" / "ppo_v0"
+#: every shipped policy: name -> its folder under agents/pretrained/
+SHIPPED: dict[str, FsPath] = {
+    "ppo": PRETRAINED,
+    **{name: PRETRAINED.parent / name for name in (
+        "residual_ppo_v1", "residual_ppo_v1_harsh", "residual_ppo_v1_auv")},
+}
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"
 LEGACY_BEST_FILE = "best_model.zip"
@@ -71,13 +80,13 @@ TRUST_HINT = ("loading it unpickles objects stored in its files, which can run a
 
 
 def resolve_spec(spec: str) -> str:
-    """``"ppo"`` -> the shipped policy folder :data:`PRETRAINED`; other specs unchanged."""
-    return str(PRETRAINED) if spec == "ppo" else spec
+    """A shipped policy's name (:data:`SHIPPED`) -> its folder; other specs unchanged."""
+    return str(SHIPPED[spec]) if spec in SHIPPED else spec
 
 
 def needs_rl(spec: str) -> bool:
     """Whether a spec names a trained policy (needing the ``[rl]`` extra to load)."""
-    return spec == "ppo" or spec.partition(":")[0] not in NAMED
+    return spec in SHIPPED or spec.partition(":")[0] not in NAMED
 
 
 def vecnormalize_file(model_path: FsPath) -> FsPath:
@@ -340,14 +349,13 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
         if unknown:
             raise ValueError(f"policy spec {spec!r}: 'random' takes only seed=..., got {unknown}")
         return RandomPolicy(_seed(spec, params["seed"]) if "seed" in params else 0)
-    if name == "ppo" and spec != "ppo":
-        raise ValueError(f"policy spec {spec!r}: 'ppo' takes no parameters")
+    if name in SHIPPED and spec != name:
+        raise ValueError(f"policy spec {spec!r}: {name!r} takes no parameters")
     path = FsPath(resolve_spec(spec))
     if not path.exists():
         raise ValueError(f"policy {spec!r}: no such file or directory (a policy is one of "
-                         f"{list(NAMED)}, optionally 'lyapunov:gamma=0.1' or 'ilos:delta=5', or a "
-                         "training run "
-                         "folder)")
+                         f"{sorted(set(NAMED) | set(SHIPPED))}, optionally 'lyapunov:gamma=0.1' "
+                         "or 'ilos:delta=5', or a training run folder)")
     # --- a coordpf train rllib run folder (its marker file): agents.rllib_policy
     from agents.rllib_policy import is_rllib_run, load_rllib
 

@@ -1,6 +1,15 @@
 """Residual policies: a reference controller's command plus a learned, bounded correction.
 
-    applied = clip(reference(obs) + scale * learned(obs), -1, 1)          (:func:`compose`)
+    applied = clip(reference(obs) + g(obs) * scale * learned(obs), -1, 1)   (:func:`compose`)
+
+with the gate ``g = 1`` (``gate: null``, the default) or, with ``gate: w > 0``,
+``g = z^2 / (z^2 + w^2)`` (:func:`gate_weight`), where ``z`` is the norm of the
+observed errors (s_e, y_e, psi_e, delta_s, v - v_d), each divided by its reward scale
+(:data:`coordpf_env.reward.SCALES`). The gate is quadratic at zero error, so the
+composed action has the reference's value *and* Jacobian there: a smooth bounded
+correction cannot move the equilibrium or change the linearisation of the closed loop,
+and the reference's local exponential stability (S5) carries over. Without it the
+correction at zero error is whatever the network outputs there, a steady offset.
 
 Both terms are normalised actions in the env's [-1, 1] box; ``learned`` is what the
 network outputs (PPO's action, clipped to the box; SAC's tanh-squashed action), so the
@@ -29,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from coordpf_env.observation import observation_names
 from coordpf_env.policy import Policy
 from coordpf_env.scenario import Scenario
 
@@ -45,25 +55,51 @@ REFERENCES: dict[str, Callable[[Scenario], Policy]] = {"lyapunov": _lyapunov}
 DEFAULT_SCALE = 0.3
 #: largest allowed scale (2 lets the correction reach any action from any reference)
 SCALE_MAX = 2.0
+#: largest allowed gate width (in reward scales of the error norm)
+GATE_MAX = 100.0
 
 
-def compose(reference: np.ndarray, learned: np.ndarray, scale: float) -> np.ndarray:
-    """``clip(reference + scale * learned, -1, 1)`` as float32 (the one home of the sum)."""
-    total = np.asarray(reference, dtype=np.float32) + np.float32(scale) * np.asarray(
-        learned, dtype=np.float32)
+#: observation errors the gate reads: entry -> the reward term whose scale divides it
+GATE_ERRORS = {"s_e": "along_track", "y_e": "cross_track", "psi_e": "heading",
+               "delta_s": "coordination"}
+
+
+def compose(reference: np.ndarray, learned: np.ndarray, scale: float,
+            gate: np.ndarray | None = None) -> np.ndarray:
+    """``clip(reference + gate * scale * learned, -1, 1)`` as float32 (the one home of the
+    sum); ``gate`` (n,) weights each row's correction (None: 1)."""
+    corr = np.float32(scale) * np.asarray(learned, dtype=np.float32)
+    if gate is not None:
+        corr = corr * np.asarray(gate, dtype=np.float32)[..., None]
+    total = np.asarray(reference, dtype=np.float32) + corr
     return np.clip(total, -1.0, 1.0).astype(np.float32)
+
+
+def gate_weight(observation: np.ndarray, names: tuple[str, ...], width: float) -> np.ndarray:
+    """``z^2 / (z^2 + width^2)`` per row of raw observations laid out as ``names``, ``z``
+    the norm of (s_e, y_e, psi_e, delta_s, v - v_d), each over its reward scale."""
+    from coordpf_env.reward import SCALES
+
+    obs = np.asarray(observation, dtype=np.float64)
+    col = {n: i for i, n in enumerate(names)}
+    z2 = sum(np.square(obs[..., col[n]] / SCALES[term]) for n, term in GATE_ERRORS.items())
+    z2 = z2 + np.square((obs[..., col["v"]] - obs[..., col["v_d"]]) / SCALES["speed"])
+    return z2 / (z2 + width * width)
 
 
 @dataclass(frozen=True)
 class ResidualSpec:
-    """Which reference and how large a correction: ``{"policy": "lyapunov", "scale": 0.3}``.
+    """Which reference, how large a correction and its gate:
+    ``{"policy": "lyapunov", "scale": 0.3, "gate": null}``.
 
     Raises:
-        ValueError: an unknown reference or a scale outside (0, 2].
+        ValueError: an unknown reference, a scale outside (0, 2] or a gate that is
+            neither null nor a number in (0, GATE_MAX].
     """
 
     policy: str
     scale: float = DEFAULT_SCALE
+    gate: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.policy, str) or self.policy not in REFERENCES:
@@ -74,29 +110,44 @@ class ResidualSpec:
                 or not 0.0 < s <= SCALE_MAX:
             raise ValueError(f"residual.scale must be a number in (0, {SCALE_MAX:g}], got {s!r}")
         object.__setattr__(self, "scale", float(s))
+        g = self.gate
+        if g is not None:
+            if isinstance(g, bool) or not isinstance(g, int | float) or not math.isfinite(g) \
+                    or not 0.0 < g <= GATE_MAX:
+                raise ValueError(f"residual.gate must be null (no gate) or a number in "
+                                 f"(0, {GATE_MAX:g}] (the gate's width in reward scales), "
+                                 f"got {g!r}")
+            object.__setattr__(self, "gate", float(g))
 
     @classmethod
     def from_json(cls, doc: Any) -> ResidualSpec | None:
         """A spec from a config / state.json value (None, or ``policy`` null: not residual)."""
         if doc is None:
             return None
-        if not isinstance(doc, Mapping) or "policy" not in doc or set(doc) - {"policy", "scale"}:
+        if not isinstance(doc, Mapping) or "policy" not in doc \
+                or set(doc) - {"policy", "scale", "gate"}:
             raise ValueError(f"residual must be null or an object with 'policy' (one of "
-                             f"{sorted(REFERENCES)}, or null: off) and optional 'scale' in "
-                             f"(0, {SCALE_MAX:g}], got {doc!r}")
+                             f"{sorted(REFERENCES)}, or null: off), optional 'scale' in "
+                             f"(0, {SCALE_MAX:g}] and optional 'gate' (null or a width in "
+                             f"(0, {GATE_MAX:g}]), got {doc!r}")
         if doc["policy"] is None:
             return None
-        return cls(doc["policy"], doc.get("scale", DEFAULT_SCALE))
+        return cls(doc["policy"], doc.get("scale", DEFAULT_SCALE), doc.get("gate"))
 
     def to_json(self) -> dict[str, Any]:
-        return {"policy": self.policy, "scale": self.scale}
+        """The spec as JSON (``gate`` only when set, so ungated specs read as before)."""
+        out: dict[str, Any] = {"policy": self.policy, "scale": self.scale}
+        if self.gate is not None:
+            out["gate"] = self.gate
+        return out
 
     def reference(self, scenario: Scenario) -> Policy:
         """The reference controller for ``scenario`` (its limits and observation layout)."""
         return REFERENCES[self.policy](scenario)
 
     def describe(self) -> str:
-        return f"residual on {self.policy}, scale {self.scale:g}"
+        gate = "" if self.gate is None else f", gated (width {self.gate:g})"
+        return f"residual on {self.policy}, scale {self.scale:g}{gate}"
 
 
 class Residual:
@@ -111,8 +162,11 @@ class Residual:
         self.spec = spec
         self.scenario = scenario
         self.reference = spec.reference(scenario)
+        self.names = observation_names(scenario)
 
     def apply(self, observation: np.ndarray, learned: np.ndarray) -> np.ndarray:
         """The applied action for raw observations and the network's actions."""
         ref, _ = self.reference.predict(observation, deterministic=True)
-        return compose(ref, learned, self.spec.scale)
+        gate = None if self.spec.gate is None else gate_weight(observation, self.names,
+                                                               self.spec.gate)
+        return compose(ref, learned, self.spec.scale, gate)

@@ -77,6 +77,7 @@ from agents.run_folder import (
     save_model_state,
     write_json_atomic,
 )
+from agents.shaping import check_shaping
 from coordpf_env.commandline import (
     CommandParser,
     UsageError,
@@ -197,6 +198,9 @@ def check_config(cfg: Mapping[str, Any]) -> None:
     if ResidualSpec.from_json(cfg["residual"]) is not None and cfg["minimal_obs"]:
         raise ValueError("config residual needs the full observation (the reference reads "
                          "v, kappa, v_d, ...); minimal_obs must be false")
+    if check_shaping(cfg["shaping"])["precision"] > 0 and cfg["minimal_obs"]:
+        raise ValueError("config shaping.precision > 0 needs the full observation (it reads "
+                         "v - v_d); minimal_obs must be false")
     for key in ("progress_bar", "tensorboard", "minimal_obs", "stagger"):
         if not isinstance(cfg[key], bool):
             raise ValueError(f"config {key} must be true or false, got {cfg[key]!r}")
@@ -204,6 +208,9 @@ def check_config(cfg: Mapping[str, Any]) -> None:
         raise ValueError(f"config out must be a directory path, got {cfg['out']!r}")
     for entry in training_entries(cfg):
         scenario_from_entry(entry)
+    if cfg["eval"]["select_by"] not in SELECT_BY:
+        raise ValueError(f"config eval.select_by must be one of {sorted(SELECT_BY)}, got "
+                         f"{cfg['eval']['select_by']!r}")
     for entry in cfg["eval"]["scenarios"] or []:
         scenario_from_entry(entry)
     termination_penalty(cfg)
@@ -352,6 +359,7 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
     from agents.residual import Residual
 
     spec = ResidualSpec.from_json(cfg["residual"])
+    select_by = cfg["eval"]["select_by"]
 
     class FormationEvalCallback(BaseCallback):
         """Every ``eval.freq`` timesteps: S7 metrics on seeded episodes, best model kept."""
@@ -382,17 +390,15 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
             for k, v in mean.items():
                 if np.isfinite(v):
                     self.logger.record(f"eval/{k}", v)
-            # an episode cut short by termination has a short, flattering RMS: never best
-            score = mean["formation_rms"] if mean["terminated"] == 0.0 else float("inf")
+            score = selection_score(mean, select_by)
             if score < self.best:
                 self.best = score
                 save_model_state(run / BEST_DIR, self.model, norm, optimizer=False,
                                  residual=cfg["residual"],
-                                 extra={"eval_formation_rms": score, "selected_by":
-                                        "mean eval formation_rms (episodes without "
-                                        "termination)"})
+                                 extra={"eval_formation_rms": mean["formation_rms"],
+                                        "eval_score": score, "selected_by": select_by})
             if np.isfinite(self.best):
-                self.logger.record("eval/best_formation_rms", self.best)
+                self.logger.record("eval/best_score", self.best)
             self.logger.dump(self.num_timesteps)
             with open(run / EVAL_LOG, "a") as fh:
                 best = self.best if np.isfinite(self.best) else None
@@ -445,12 +451,31 @@ def _make_checkpoint_callback(run: FsPath, freq: int,
     return Checkpoints()
 
 
+#: ``eval.select_by``: what ``best/`` minimises, over the evaluation's mean metrics
+SELECT_BY = {
+    "formation_rms": "mean formation RMS",
+    "formation_rms_last_half": "mean last-half formation RMS (the steady state)",
+    "success": "1 - mean S7 success, plus mean formation RMS / 1e6 to break ties",
+}
+
+
+def selection_score(mean: Mapping[str, float], select_by: str) -> float:
+    """The score ``best/`` minimises (:data:`SELECT_BY`); inf when an episode terminated
+    (an episode cut short has a short, flattering RMS: never best)."""
+    if mean["terminated"] != 0.0:
+        return float("inf")
+    if select_by == "success":
+        return 1.0 - mean["success"] + mean["formation_rms"] / 1e6
+    return float(mean[select_by])
+
+
 def _best_so_far(run: FsPath) -> float:
-    """The evaluation score of the run's best state (inf when there is none)."""
+    """The selection score of the run's best state (inf when there is none)."""
     try:
-        score = read_meta(run / BEST_DIR).get("eval_formation_rms")
+        meta = read_meta(run / BEST_DIR)
     except RunFolderError:
         return float("inf")
+    score = meta.get("eval_score", meta.get("eval_formation_rms"))  # older states: the RMS
     return float(score) if isinstance(score, int | float) else float("inf")
 
 
@@ -506,7 +531,9 @@ def _read_record(run: FsPath) -> dict[str, Any]:
 # --------------------------------------------------------------------------- training
 def build_env(cfg: Mapping[str, Any]) -> Any:
     """The training env stack: native vec env, residual wrapper (when configured),
-    VecMonitor (episode stats of the env's own reward), termination penalty, VecNormalize."""
+    VecMonitor (episode stats of the env's own reward), precision shaping
+    (:mod:`agents.shaping`, when ``shaping.precision > 0``), termination penalty,
+    VecNormalize."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from agents.vec_env import ResidualVecEnv
@@ -516,6 +543,11 @@ def build_env(cfg: Mapping[str, Any]) -> Any:
     if spec is not None:
         venv = ResidualVecEnv(venv, spec)
     venv = VecMonitor(venv)
+    shaping = check_shaping(cfg["shaping"])
+    if shaping["precision"] > 0:
+        from agents.shaping import precision_shaping
+
+        venv = precision_shaping(venv, shaping["precision"], shaping["eps"])
     penalty = termination_penalty(cfg)
     if penalty > 0:
         venv = penalise_terminations(venv, penalty)

@@ -1,0 +1,96 @@
+"""Training-side reward shaping: a precision term with a gradient at zero error.
+
+The env's reward v0 (:mod:`coordpf_env.reward`) charges each error a capped
+pseudo-Huber penalty ``sqrt(1 + z^2) - 1`` (``z`` = error / scale), which is flat at
+zero: its slope at ``z`` is about ``z``, so once the errors are a few percent of their
+scales a policy gains almost nothing by removing them, and a learned policy levels off
+there. The precision term adds, per step and agent,
+
+    shaping = - precision * sum_k w_k |z_k| / (|z_k| + eps)
+
+over the same terms and weights ``w_k`` (cross-track, heading, along-track,
+coordination, speed), whose slope at zero is ``w_k / eps``: a policy earns up to
+``precision * sum(w)`` per step more for being within ``eps`` scales of zero on every
+error. It is computed from the post-step observation (the terminal observation for a
+slot whose episode just ended), in training only: the env, its reward version and
+every evaluation metric are unchanged, and the config records it (``shaping``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from coordpf_env.observation import observation_names
+from coordpf_env.reward import SCALES
+
+#: observation entries of each shaped reward term (speed: v - v_d)
+TERM_ERRORS = {"cross_track": "y_e", "heading": "psi_e", "along_track": "s_e",
+               "coordination": "delta_s"}
+#: the defaults: off
+DEFAULT = {"precision": 0.0, "eps": 0.05}
+
+
+def check_shaping(doc: Any) -> dict[str, float]:
+    """The ``shaping`` config section, checked (ValueError naming the key)."""
+    if not isinstance(doc, Mapping) or set(doc) - set(DEFAULT):
+        raise ValueError(f"config shaping must be an object with keys {sorted(DEFAULT)}, "
+                         f"got {doc!r}")
+    out = {**DEFAULT, **doc}
+    for key, lo_open in (("precision", False), ("eps", True)):
+        v = out[key]
+        ok = not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) \
+            and (v > 0 if lo_open else v >= 0)
+        if not ok:
+            raise ValueError(f"config shaping.{key} must be a number {'> 0' if lo_open else '>= 0'}"
+                             f", got {v!r}")
+    return {k: float(v) for k, v in out.items()}
+
+
+def precision_term(observation: np.ndarray, names: tuple[str, ...], weights: Any,
+                   precision: float, eps: float) -> np.ndarray:
+    """``-precision * sum_k w_k |z_k| / (|z_k| + eps)`` per row of raw observations."""
+    obs = np.asarray(observation, dtype=np.float64)
+    col = {n: i for i, n in enumerate(names)}
+    errors = {term: obs[..., col[name]] for term, name in TERM_ERRORS.items()}
+    errors["speed"] = obs[..., col["v"]] - obs[..., col["v_d"]]
+    total = np.zeros(obs.shape[:-1])
+    for term, x in errors.items():
+        z = np.abs(x) / SCALES[term]
+        total += getattr(weights, term) * z / (z + eps)
+    return -precision * total
+
+
+def precision_shaping(venv: Any, precision: float, eps: float) -> Any:
+    """A VecEnvWrapper adding :func:`precision_term` to each slot's reward (put above
+    VecMonitor, so the logged episode return stays the env's).
+
+    Args:
+        venv: a wrapped :class:`agents.vec_env.CoordPFVecEnv` (raw observations).
+        precision, eps: the term's coefficient and width (see the module docstring).
+    """
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    base = venv.unwrapped
+    blocks = [(b.offset, b.stop, observation_names(b.scenario, b.minimal_obs),
+               b.scenario.reward) for b in base.blocks]
+
+    class PrecisionShaping(VecEnvWrapper):
+        def reset(self) -> Any:
+            return self.venv.reset()
+
+        def step_wait(self) -> Any:
+            obs, rew, done, infos = self.venv.step_wait()
+            post = np.array(obs, dtype=np.float64, copy=True)
+            for k in np.flatnonzero(done):  # an ended episode: its last observation
+                post[k] = infos[k]["terminal_observation"]
+            extra = np.empty(len(rew))
+            for start, stop, names, weights in blocks:
+                extra[start:stop] = precision_term(post[start:stop], names, weights,
+                                                   precision, eps)
+            return obs, (rew + extra).astype(rew.dtype), done, infos
+
+    return PrecisionShaping(venv)
