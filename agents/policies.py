@@ -13,9 +13,8 @@ here, so they accept the same names:
   :class:`~baselines.ilos.ILOSGains`.
 - ``"zero"``: zero commands; ``"random"`` (``"random:seed=3"``): uniform actions.
 - ``"ppo"``: the shipped policy :data:`PRETRAINED` (v0); the shipped v1 policies of
-  :data:`SHIPPED` by name (``"residual_ppo_v1"``, ``"residual_ppo_v1_harsh"``,
-  ``"residual_ppo_v1_auv"``: residual PPO on the reference law, issue 14; each folder's
-  README gives its training command and held-out numbers).
+  :data:`SHIPPED` by name (``"residual_ppo_v1"``: residual PPO on the reference law,
+  issue 14; its folder's README gives its training command and held-out numbers).
 - a run folder written by ``coordpf train ppo`` or ``coordpf train sac``, or one of
   its states (``best/``, ``model/``, ``checkpoints/step_<n>/``): a
   :class:`TrainedPolicy`. In a run folder the best state by evaluation formation
@@ -67,8 +66,7 @@ PRETRAINED = FsPath(__file__).resolve().parent / "pretrained" / "ppo_v0"
 #: every shipped policy: name -> its folder under agents/pretrained/
 SHIPPED: dict[str, FsPath] = {
     "ppo": PRETRAINED,
-    **{name: PRETRAINED.parent / name for name in (
-        "residual_ppo_v1", "residual_ppo_v1_harsh", "residual_ppo_v1_auv")},
+    "residual_ppo_v1": PRETRAINED.parent / "residual_ppo_v1",
 }
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"
