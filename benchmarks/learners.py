@@ -60,7 +60,7 @@ def parse_method(text: str) -> tuple[str, list[str]]:
     name, sep, pattern = text.partition("=")
     if not sep or not name or not pattern:
         raise ValueError(f"--method expects NAME=GLOB, got {text!r}")
-    runs = sorted({p for g in pattern.split(",") for p in glob.glob(g)})
+    runs = sorted({p for g in pattern.split(",") for p in glob.glob(g) if FsPath(p).is_dir()})
     if not runs:
         raise ValueError(f"--method {text!r}: no run folder matches {pattern!r}")
     return name, runs
