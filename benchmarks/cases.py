@@ -1,4 +1,4 @@
-"""The versioned evaluation suite: scenarios x seeded initial conditions.
+"""The versioned evaluation suite: scenarios x seeded initial conditions (x operating conditions).
 
 Suite ``v1`` (coordpf 0.2) is every preset of :data:`coordpf_env.scenario.SCENARIOS` plus the harder
 scenarios of :data:`HARD_SCENARIOS` (fleets of N = 2, 3, 5 and 8; a tight circle whose
@@ -22,10 +22,26 @@ Scenarios with a :class:`~coordpf_env.scenario.FixedStart` (the paper's) get the
 variety from the case seed too: case 0 is the preset's own start, case i > 0 moves
 each vehicle by up to :data:`FIXED_JITTER` (position [m], heading [rad]).
 
-A new case, scenario or generator rule is a new :data:`SUITE_VERSION`: ``v1`` is
-``v0`` (coordpf 0.1) with the presets of coordpf 0.2 (the ``paper`` follower outside
-the circle as in the paper, the curvature-continuous racetrack, the ``varying_speed``
-preset) and the ``racetrack_g1`` stress case; v0's numbers are not comparable.
+Suite ``v2`` (the default, :data:`SUITE_VERSION`) is every case of ``v1``, unchanged,
+plus a **conditions axis** (SPEC S8): each scenario of :data:`CONDITION_BASES` under each
+condition of :data:`CONDITIONS` (a constant cross current, noisy sensing, actuator lag, a
+lossy delayed sigma_1 link, and all of them at once with the current slowly varying),
+as the scenario ``<base>@<condition>`` (e.g. ``paper@lossy``) with
+:data:`CASES_PER_SCENARIO` cases. The conditions are the ones of the ``paper_*``
+presets (:data:`coordpf_env.scenario.PAPER_CURRENT` and its siblings), so
+``paper@lossy`` is the ``paper_lossy`` preset under another name. Case ``i`` of
+``<base>@<condition>`` uses the seed of case ``i`` of ``<base>``: the same initial
+conditions under every condition, so that a condition's effect is a paired comparison
+(the conditions' random streams are drawn from that seed's generator after the start).
+The ideal cases of the bases form the condition ``none`` of the per-condition
+aggregates (:meth:`Suite.by_condition`).
+
+A new case, scenario or generator rule is a new suite version (:data:`SUITE_VERSIONS`):
+``v1`` is ``v0`` (coordpf 0.1) with the presets of coordpf 0.2 (the ``paper`` follower
+outside the circle as in the paper, the curvature-continuous racetrack, the
+``varying_speed`` preset) and the ``racetrack_g1`` stress case; v0's numbers are not
+comparable. ``v2`` adds the conditions axis; its ``v1`` cases give ``v1``'s numbers
+exactly (``coordpf bench --suite-version v1`` reproduces ``v1`` byte for byte).
 """
 
 from __future__ import annotations
@@ -38,6 +54,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from coordpf_env.conditions import Conditions
 from coordpf_env.paths import Circle, Line, Sinusoid, racetrack
 from coordpf_env.scenario import (
     SCENARIOS,
@@ -48,8 +65,11 @@ from coordpf_env.scenario import (
     config_hash,
 )
 
-SUITE_VERSION = "v1"
-#: The recorded master seed of the suite (v0 and v1).
+#: Every suite version this code reproduces, oldest first.
+SUITE_VERSIONS: tuple[str, ...] = ("v1", "v2")
+#: The latest suite version (the default of ``coordpf bench``).
+SUITE_VERSION = SUITE_VERSIONS[-1]
+#: The recorded master seed of the suite (v0, v1 and v2).
 MASTER_SEED = 20_250_905
 CASES_PER_SCENARIO = 20
 #: Evaluation seeds are >= this; training seeds must be below it.
@@ -83,8 +103,10 @@ TRAINING_CONFIG: dict = {
     "ppo": {"n_steps": 128, "batch_size": 2048, "n_epochs": 10},
     "eval": {"freq": 250_000, "episodes": 2, "at_start": False},
 }
-#: The two cases of the CI suite (scenario, case index), a subset of the full suite.
+#: The two cases of the v1 CI suite (scenario, case index), a subset of the full suite.
 MINI_CASES: tuple[tuple[str, int], ...] = (("circle", 0), ("circle", 1))
+#: The CI suite of v2: v1's two cases and one case under every condition at once.
+MINI_CASES_V2: tuple[tuple[str, int], ...] = (*MINI_CASES, ("circle@harsh", 0))
 SUITES = ("full", "mini")
 
 
@@ -135,9 +157,62 @@ HARD_SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_hard())
 #: The presets of suite v1 (coordpf 0.2's presets; later presets are not in v1).
 V1_PRESETS: tuple[str, ...] = ("paper", "line", "circle", "sine", "figure_eight", "racetrack",
                                "fleet5", "waypoints", "varying_speed")
-#: Every scenario of the full suite, presets first.
+#: Every scenario of the full suite v1, presets first.
 SUITE_SCENARIOS: Mapping[str, Scenario] = MappingProxyType(
     {**{k: SCENARIOS[k] for k in V1_PRESETS}, **HARD_SCENARIOS})
+
+#: The label of the ideal world (no operating condition) in the per-condition aggregates.
+NO_CONDITION = "none"
+#: The conditions axis of v2 (label -> S8 conditions), those of the ``paper_<label>``
+#: presets: a constant 0.2 m/s current towards +y (across the paths that run along x:
+#: sine, fleet5, varying_speed, the racetrack's straights; across every circle
+#: somewhere), navigation-grade sensing noise, a 0.5 s actuator lag with a rate limit,
+#: sigma_1 every 0.5 s with 0.3 s latency and 30 % bursty loss, and all at once with
+#: the current slowly varying (Gauss-Markov).
+CONDITIONS: Mapping[str, Conditions] = MappingProxyType({
+    label: cond for label in ("current", "noisy", "lag", "lossy", "harsh")
+    if (cond := SCENARIOS[f"paper_{label}"].conditions) is not None})
+#: The v1 scenarios that get the conditions axis in v2, chosen to span what the
+#: conditions act on: the paper's N = 2 scenario (FixedStart), a constant-curvature
+#: circle and the G2 racetrack (N = 3, closed paths on which a fixed current turns
+#: from cross to along and back), the N = 5 fleet (four followers on lossy links), a
+#: time-varying leader speed (the followers' prediction of sigma_1 integrates v_1^d(t))
+#: and the sine path (N = 2, curvature of both signs).
+CONDITION_BASES: tuple[str, ...] = ("paper", "circle", "racetrack", "fleet5",
+                                    "varying_speed", "sine")
+
+
+def conditioned(base: str, label: str) -> str:
+    """The v2 scenario name of suite scenario ``base`` under condition ``label``."""
+    return f"{base}@{label}"
+
+
+def split_name(scenario_name: str) -> tuple[str, str]:
+    """(base scenario, condition label) of a suite scenario name (``none`` without ``@``)."""
+    base, sep, label = scenario_name.partition("@")
+    return base, label if sep else NO_CONDITION
+
+
+def _conditions_axis() -> dict[str, Scenario]:
+    return {conditioned(b, k): dataclasses.replace(SUITE_SCENARIOS[b], name=conditioned(b, k),
+                                                   conditions=c)
+            for b in CONDITION_BASES for k, c in CONDITIONS.items()}
+
+
+#: Every scenario of the full suite of each version, in suite order.
+VERSION_SCENARIOS: Mapping[str, Mapping[str, Scenario]] = MappingProxyType({
+    "v1": SUITE_SCENARIOS,
+    "v2": MappingProxyType({**SUITE_SCENARIOS, **_conditions_axis()}),
+})
+#: The mini (CI) suite of each version.
+VERSION_MINI: Mapping[str, tuple[tuple[str, int], ...]] = MappingProxyType({
+    "v1": MINI_CASES, "v2": MINI_CASES_V2})
+
+
+def has_condition_axis(version: str) -> bool:
+    """Whether suite ``version``'s outputs carry the conditions axis (a ``condition``
+    column and per-condition aggregates): every version after v1."""
+    return version != "v1"
 
 
 @dataclass(frozen=True)
@@ -162,6 +237,11 @@ class Case:
     def case_id(self) -> str:
         return f"{self.scenario_name}/{self.index:02d}"
 
+    @property
+    def condition(self) -> str:
+        """The case's operating-condition label (:data:`NO_CONDITION` in the ideal world)."""
+        return split_name(self.scenario_name)[1]
+
 
 @dataclass(frozen=True)
 class Suite:
@@ -183,6 +263,22 @@ class Suite:
     def config_hashes(self) -> dict[str, str]:
         """:func:`~coordpf_env.scenario.config_hash` of every scenario."""
         return {k: config_hash(s) for k, s in self.scenarios.items()}
+
+    def by_condition(self) -> dict[str, tuple[Case, ...]]:
+        """The cases of the conditions axis grouped per condition label, ``none`` (the
+        ideal cases of the bases that appear under some condition) first; empty for a
+        suite without the axis. Every group covers the same base scenarios when the
+        suite is whole, so the groups compare like with like."""
+        bases = {split_name(c.scenario_name)[0] for c in self.cases
+                 if c.condition != NO_CONDITION}
+        out: dict[str, list[Case]] = {}
+        if not bases:
+            return {}
+        for c in self.cases:
+            if split_name(c.scenario_name)[0] in bases:
+                out.setdefault(c.condition, []).append(c)
+        order = [NO_CONDITION, *CONDITIONS]
+        return {k: tuple(out[k]) for k in sorted(out, key=order.index)}
 
 
 def _check_int(name: str, value: object, low: int = 0) -> int:
@@ -224,8 +320,12 @@ def _jittered_start(start: FixedStart, seed: int) -> FixedStart:
 
 def make_case(scenario_name: str, scenario: Scenario, index: int,
               master_seed: int = MASTER_SEED) -> Case:
-    """Case ``index`` of a scenario: its seed and, for a FixedStart, its jittered start."""
-    seed = case_seed(master_seed, scenario_name, index)
+    """Case ``index`` of a scenario: its seed and, for a FixedStart, its jittered start.
+
+    A conditioned scenario ``<base>@<condition>`` takes the seed of its base's case
+    (the same initial conditions under every condition).
+    """
+    seed = case_seed(master_seed, split_name(scenario_name)[0], index)
     run = scenario
     if isinstance(scenario.start, FixedStart) and index > 0:
         run = dataclasses.replace(scenario, start=_jittered_start(scenario.start, seed))
@@ -234,34 +334,40 @@ def make_case(scenario_name: str, scenario: Scenario, index: int,
 
 def build_suite(name: str = "full", master_seed: int = MASTER_SEED,
                 cases_per_scenario: int = CASES_PER_SCENARIO,
-                scenarios: tuple[str, ...] | None = None) -> Suite:
-    """The ``full`` or ``mini`` suite of version :data:`SUITE_VERSION`.
+                scenarios: tuple[str, ...] | None = None,
+                version: str = SUITE_VERSION) -> Suite:
+    """The ``full`` or ``mini`` suite of ``version``.
 
     Args:
-        name: ``"full"`` (every scenario of :data:`SUITE_SCENARIOS`) or ``"mini"``
-            (the two cases of :data:`MINI_CASES`, a subset of the full suite).
+        name: ``"full"`` (every scenario of :data:`VERSION_SCENARIOS` ``[version]``) or
+            ``"mini"`` (the cases of :data:`VERSION_MINI` ``[version]``, a subset of the
+            full suite).
         master_seed: the seed every case seed derives from.
         cases_per_scenario: cases per scenario of the full suite (fewer only for
             quick looks; the published numbers use the default).
-        scenarios: restrict the full suite to these scenario names.
+        scenarios: restrict the suite to these scenario names.
+        version: one of :data:`SUITE_VERSIONS` (default the latest).
     """
     if name not in SUITES:
         raise ValueError(f"suite must be one of {SUITES}, got {name!r}")
+    if version not in SUITE_VERSIONS:
+        raise ValueError(f"suite version must be one of {SUITE_VERSIONS}, got {version!r}")
     _check_int("master_seed", master_seed)
     _check_int("cases_per_scenario", cases_per_scenario, 1)
+    table = VERSION_SCENARIOS[version]
     if scenarios is not None:
-        unknown = sorted(set(scenarios) - set(SUITE_SCENARIOS))
+        unknown = sorted(set(scenarios) - set(table))
         if unknown:
-            raise ValueError(f"unknown suite scenario(s) {unknown}; allowed: "
-                             f"{sorted(SUITE_SCENARIOS)}")
+            raise ValueError(f"unknown suite {version} scenario(s) {unknown}; allowed: "
+                             f"{sorted(table)}")
     if name == "mini":
-        picks = [(s, i) for s, i in MINI_CASES if scenarios is None or s in scenarios]
+        picks = [(s, i) for s, i in VERSION_MINI[version] if scenarios is None or s in scenarios]
     else:
-        names = [s for s in SUITE_SCENARIOS if scenarios is None or s in scenarios]
+        names = [s for s in table if scenarios is None or s in scenarios]
         picks = [(s, i) for s in names for i in range(cases_per_scenario)]
-    cases = tuple(make_case(s, SUITE_SCENARIOS[s], i, master_seed) for s, i in picks)
-    used = {c.scenario_name: SUITE_SCENARIOS[c.scenario_name] for c in cases}
-    return Suite(name, SUITE_VERSION, master_seed, MappingProxyType(used), cases)
+    cases = tuple(make_case(s, table[s], i, master_seed) for s, i in picks)
+    used = {c.scenario_name: table[c.scenario_name] for c in cases}
+    return Suite(name, version, master_seed, MappingProxyType(used), cases)
 
 
 def horizon_of(case: Case) -> float:
@@ -270,10 +376,12 @@ def horizon_of(case: Case) -> float:
 
 
 __all__ = [
-    "CASES_PER_SCENARIO", "Case", "EVAL_SEED_MIN", "FIXED_JITTER", "HARD_SCENARIOS",
-    "MASTER_SEED", "MINI_CASES", "SUITES", "SUITE_SCENARIOS", "SUITE_VERSION", "Suite",
-    "TRAINING_CONFIG", "TRAINING_CURRICULUM", "TRAINING_PRESETS", "build_suite", "case_seed",
-    "check_training_seed", "horizon_of", "make_case",
+    "CASES_PER_SCENARIO", "CONDITIONS", "CONDITION_BASES", "Case", "EVAL_SEED_MIN",
+    "FIXED_JITTER", "HARD_SCENARIOS", "MASTER_SEED", "MINI_CASES", "MINI_CASES_V2",
+    "NO_CONDITION", "SUITES", "SUITE_SCENARIOS", "SUITE_VERSION", "SUITE_VERSIONS", "Suite",
+    "TRAINING_CONFIG", "TRAINING_CURRICULUM", "TRAINING_PRESETS", "VERSION_MINI",
+    "VERSION_SCENARIOS", "build_suite", "case_seed", "check_training_seed", "conditioned",
+    "has_condition_axis", "horizon_of", "make_case", "split_name",
 ]
 
 
@@ -286,16 +394,17 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m benchmarks.cases", description=main.__doc__)
     p.add_argument("--training-config", default=None, metavar="FILE")
+    p.add_argument("--suite-version", choices=SUITE_VERSIONS, default=SUITE_VERSION)
     a = p.parse_args(sys.argv[1:] if argv is None else argv)
     if a.training_config:
         with open(a.training_config, "w") as fh:
             json.dump(TRAINING_CONFIG, fh, indent=1)
         print(f"wrote {a.training_config}")
         return 0
-    suite = build_suite()
+    suite = build_suite(version=a.suite_version)
     for name, cases in suite.by_scenario().items():
         sc = suite.scenarios[name]
-        print(f"{name:14s} N={sc.n_vehicles} cases={len(cases)} config={config_hash(sc)}")
+        print(f"{name:22s} N={sc.n_vehicles} cases={len(cases)} config={config_hash(sc)}")
     return 0
 
 

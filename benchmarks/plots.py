@@ -34,12 +34,14 @@ def _grid(k: int) -> tuple[int, int]:
     return math.ceil(k / cols), cols
 
 
-def plot_bars(out: FsPath, agg: dict[str, Any], entries: Sequence[PolicyEntry]) -> list[FsPath]:
-    """``bars_<metric>.png``: one panel per scenario (and the suite), each policy's mean
-    as a dot with its 95% CI, on a linear axis with the metric's unit."""
+def plot_bars(out: FsPath, agg: dict[str, Any], entries: Sequence[PolicyEntry],
+              panels: Sequence[str] | None = None, prefix: str = "bars") -> list[FsPath]:
+    """``<prefix>_<metric>.png``: one panel per group of ``agg`` (the suite, each
+    scenario; or each condition), or per name of ``panels``, each policy's mean as a dot
+    with its 95% CI, on a linear axis with the metric's unit."""
     plt = _plt()
     files = []
-    panels = list(agg)
+    panels = list(agg) if panels is None else list(panels)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     labels = [e.label for e in entries]
     for metric in BAR_METRICS:
@@ -66,8 +68,10 @@ def plot_bars(out: FsPath, agg: dict[str, Any], entries: Sequence[PolicyEntry]) 
                 ax.set_ylabel(METRIC_LABELS.get(metric, metric), fontsize=8)
         for ax in axes.ravel()[len(panels):]:
             ax.axis("off")
-        fig.suptitle(f"{metric}: mean over cases (and runs), 95% CI (linear axis)", fontsize=10)
-        f = out / f"bars_{metric}.png"
+        per = " per operating condition (S8)" if prefix != "bars" else ""
+        fig.suptitle(f"{metric}{per}: mean over cases (and runs), 95% CI (linear axis)",
+                     fontsize=10)
+        f = out / f"{prefix}_{metric}.png"
         files.append(_save(plt, fig, f, 90))
     return files
 

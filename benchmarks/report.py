@@ -1,5 +1,6 @@
-"""Aggregates and reports of a benchmark run: statistics per scenario and suite, the
-per-case CSV and the markdown tables (the statistics themselves are :mod:`benchmarks.stats`).
+"""Aggregates and reports of a benchmark run: statistics per scenario and suite (and, from
+suite v2 on, per operating condition), the per-case CSV and the markdown tables (the
+statistics themselves are :mod:`benchmarks.stats`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks import stats
-from benchmarks.cases import Case, Suite
+from benchmarks.cases import NO_CONDITION, Case, Suite, has_condition_axis, split_name
 from benchmarks.records import METRICS, POI_METRICS, TABLE_METRICS, CaseResult, PolicyEntry
 from coordpf_env.metrics import PER_VEHICLE
 
@@ -45,20 +46,46 @@ def score_matrix(results: Sequence[CaseResult], label: str, metric: str,
     return out
 
 
+#: prefix of a condition group's bootstrap-seed name (no scenario name starts with it)
+CONDITION_GROUP = "@"
+
+
 def aggregate(results: Sequence[CaseResult], entries: Sequence[PolicyEntry], suite: Suite,
               reference: str, seed: int, n_boot: int = N_BOOT) -> dict[str, Any]:
     """Per scenario and at suite level, for every policy and metric: the mean and the IQM
     over runs x cases with 95% stratified-bootstrap intervals (cases resampled within
     each scenario, runs within each case; :mod:`benchmarks.stats`), and the paired
-    probability of improvement over ``reference`` for the ordered metrics."""
+    probability of improvement over ``reference`` for the ordered metrics.
+
+    A suite with the conditions axis (v2 on) also gets the same statistics per
+    condition (:meth:`~benchmarks.cases.Suite.by_condition`: the cases of every base
+    scenario under that condition, resampled within each base scenario) under
+    ``condition_aggregates`` and ``condition_probability_of_improvement``.
+    """
     groups = {"suite": list(suite.cases), **{k: list(v) for k, v in suite.by_scenario().items()}}
+    agg, poi = _aggregate_groups(results, entries, groups, reference, seed, n_boot, "")
+    out: dict[str, Any] = {"aggregates": agg, "probability_of_improvement": poi}
+    if has_condition_axis(suite.version):
+        cond = {k: list(v) for k, v in suite.by_condition().items()}
+        cagg, cpoi = _aggregate_groups(results, entries, cond, reference, seed, n_boot,
+                                       CONDITION_GROUP)
+        out.update(condition_aggregates=cagg, condition_probability_of_improvement=cpoi)
+    return out
+
+
+def _aggregate_groups(results: Sequence[CaseResult], entries: Sequence[PolicyEntry],
+                      groups: dict[str, list[Case]], reference: str, seed: int, n_boot: int,
+                      prefix: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(aggregates, probabilities of improvement) of each group of cases; the cases of a
+    group are stratified by their base scenario (their scenario in the ideal world)."""
     agg: dict[str, Any] = {}
     poi: dict[str, Any] = {}
     for gname, cases in groups.items():
-        labels = [str(c.scenario_name) for c in cases]
+        labels = [split_name(c.scenario_name)[0] if prefix else str(c.scenario_name)
+                  for c in cases]
         agg[gname] = {}
         for metric in METRICS:
-            bseed = _boot_seed(seed, gname, metric)
+            bseed = _boot_seed(seed, prefix + gname, metric)
             ref = score_matrix(results, reference, metric, cases)
             for e in entries:
                 s = score_matrix(results, e.label, metric, cases)
@@ -77,7 +104,7 @@ def aggregate(results: Sequence[CaseResult], entries: Sequence[PolicyEntry], sui
                                                      seed=bseed)
                 poi.setdefault(e.label, {}).setdefault(gname, {})[metric] = {
                     "p": p.value, "lo": p.low, "hi": p.high}
-    return {"aggregates": agg, "probability_of_improvement": poi}
+    return agg, poi
 
 
 # --------------------------------------------------------------------------- writers
@@ -88,18 +115,22 @@ def _fmt(x: float) -> str:
 def write_cases_csv(path: FsPath, results: Sequence[CaseResult], suite: Suite) -> None:
     """Every per-case number (fleet metrics, then every S7 metric per vehicle as a
     space-separated list in vehicle order); floats as ``repr`` so equal runs give equal
-    bytes."""
+    bytes. From suite v2 on a ``condition`` column follows ``scenario`` (v1's columns
+    are v1's exactly)."""
     hashes = suite.config_hashes()
+    axis = has_condition_axis(suite.version)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["suite", "suite_version", "policy", "run", "run_spec", "scenario", "case", "seed",
+    w.writerow(["suite", "suite_version", "policy", "run", "run_spec", "scenario",
+                *(["condition"] if axis else []), "case", "seed",
                 "config_hash", "n_vehicles", "steps", *METRICS,
                 *(f"{k}_per_vehicle" for k in PER_VEHICLE)])
     for r in results:
         n = suite.scenarios[r.scenario_name].n_vehicles
         per = [" ".join(_fmt(r.metrics[f"{k}/{i}"]) for i in range(n)) for k in PER_VEHICLE]
         spec = os.path.relpath(r.spec) if os.path.isabs(r.spec) else r.spec
-        w.writerow([suite.name, suite.version, r.label, r.run, spec, r.scenario_name,
+        cond = [split_name(r.scenario_name)[1]] if axis else []
+        w.writerow([suite.name, suite.version, r.label, r.run, spec, r.scenario_name, *cond,
                     r.index, r.seed, hashes[r.scenario_name], n, r.steps,
                     *(_fmt(r.metrics[m]) for m in METRICS), *per])
     path.write_text(buf.getvalue())
@@ -145,6 +176,43 @@ def _table(cells: dict[str, dict[str, Any]], entries: Sequence[PolicyEntry],
     return lines
 
 
+#: metrics of the per-condition table
+CONDITION_METRICS = ("formation_rms", "formation_rms_last_half", "delta_s_rms", "success")
+
+
+def _condition_table(report: dict[str, Any], entries: Sequence[PolicyEntry],
+                     reference: str) -> list[str]:
+    """One row per (condition, policy): means [95% CI] (a group also its IQMs), the
+    probability of beating the reference on formation RMS, and the formation RMS (whole
+    episode, last half) relative to the same policy's in the ideal world of the same
+    base scenarios."""
+    agg = report["condition_aggregates"]
+    poi = report["condition_probability_of_improvement"]
+    head = ["condition", "policy", "stat", *CONDITION_METRICS,
+            "P(beats ref), formation_rms", "formation_rms / none",
+            "formation_rms_last_half / none"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for cond, cells in agg.items():
+        for e in entries:
+            c = cells[e.label]
+            for key in ("mean", "iqm") if e.is_group else ("mean",):
+                vals = [_cell(c[m], key) for m in CONDITION_METRICS]
+                if e.label == reference:
+                    beat = "(reference)"
+                else:
+                    p = poi[e.label][cond]["formation_rms"]
+                    beat = f"{p['p']:.2f} [{p['lo']:.2f}, {p['hi']:.2f}]"
+                ideal = agg.get(NO_CONDITION, {}).get(e.label, {})
+                ratios = []
+                for m in ("formation_rms", "formation_rms_last_half"):
+                    ref = ideal[m][key] if m in ideal else math.nan
+                    ratios.append(_short(c[m][key] / ref) if ref > 0 else "nan")
+                stat = "IQM" if key == "iqm" else "mean"
+                lines.append(f"| {cond} | {e.label} | {stat} | " + " | ".join(vals)
+                             + f" | {beat} | " + " | ".join(ratios) + " |")
+    return lines
+
+
 def write_markdown(path: FsPath, report: dict[str, Any], entries: Sequence[PolicyEntry],
                    suite: Suite, reference: str) -> None:
     """``results.md``: the suite-level table, probabilities of improvement, per-scenario tables."""
@@ -176,6 +244,18 @@ def write_markdown(path: FsPath, report: dict[str, Any], entries: Sequence[Polic
                      for v in (per["suite"][m] for m in POI_METRICS)]
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("")
+    if report.get("condition_aggregates"):
+        bases = sorted({split_name(c.scenario_name)[0] for cs in suite.by_condition().values()
+                        for c in cs})
+        lines += ["## Per operating condition (SPEC S8)", "",
+                  f"Cases of the base scenarios {', '.join(f'`{b}`' for b in bases)} under "
+                  "each condition (`none`: their ideal cases; the same initial conditions "
+                  "under every condition), resampled within each base scenario. "
+                  "`/ none`: the policy's statistic under the condition over its own in the "
+                  "ideal world (the whole-episode RMS is dominated by the initial transient, "
+                  "the last half by the steady state the condition leaves); figures "
+                  "`bars_conditions_<metric>.png`.",
+                  "", *_condition_table(report, entries, reference), ""]
     hashes = suite.config_hashes()
     lines += ["## Per scenario", ""]
     for name, cases in by.items():

@@ -1,6 +1,7 @@
 """``coordpf bench``: every policy on the same held-out cases, with statistics and figures.
 
-    coordpf bench [--suite full|mini] [--policy lyapunov] [--policy lyapunov:gamma=0.1]
+    coordpf bench [--suite full|mini] [--suite-version v1|v2] [--policy lyapunov]
+                  [--policy lyapunov:gamma=0.1]
                   [--policy runs/NAME ...] [--policy ppo=runs/a,runs/b,runs/c] [--floors]
                   [--out bench_out/] [--workers K | --ray [ADDRESS]] [--seed S] [--trust]
                   [--debug]
@@ -26,7 +27,15 @@ bootstrap, probability of improvement over the reference, see
 Outputs in ``--out``: ``results.md`` (tables), ``cases.csv`` (every per-case number,
 byte-identical between runs), ``results.json`` (aggregates, versions, seeds, config
 hashes), ``bars_<metric>.png``, ``curves_<scenario>.png`` and
-``trajectories_<scenario>.png``.
+``trajectories_<scenario>.png``; from suite v2 on also a ``condition`` column in
+``cases.csv``, per-condition aggregates and ``bars_conditions_<metric>.png``.
+
+Observation layouts: a scenario with a sigma_1 link appends the age of information to
+the observation (:func:`coordpf_env.observation.observation_names`). A policy that
+reads a shorter layout (a PPO model trained without the field, a controller built for
+the base layout) gets the leading columns it was built for (:class:`LayoutAdapter`):
+the extras come after the base layout, and the link still acts through the delta_s
+and v_d it perturbs.
 """
 
 from __future__ import annotations
@@ -51,7 +60,15 @@ import numpy as np
 
 from agents.policies import PRETRAINED, PPOPolicy, load_policy, needs_rl, resolve_spec
 from benchmarks import stats
-from benchmarks.cases import MASTER_SEED, SUITE_VERSION, SUITES, Case, build_suite
+from benchmarks.cases import (
+    MASTER_SEED,
+    SUITE_VERSION,
+    SUITE_VERSIONS,
+    SUITES,
+    Case,
+    build_suite,
+    has_condition_axis,
+)
 from benchmarks.records import METRICS, PLOT_CASES, CaseResult, PolicyEntry
 from benchmarks.report import aggregate, write_cases_csv, write_markdown
 from coordpf_env.commandline import (
@@ -64,6 +81,7 @@ from coordpf_env.commandline import (
 from coordpf_env.core import FleetCore, FleetState
 from coordpf_env.episode import run_episodes
 from coordpf_env.metrics import Trajectory, episode_metrics
+from coordpf_env.observation import observation_names
 from coordpf_env.policy import Policy, RandomPolicy
 from coordpf_env.scenario import SCENARIOS, Scenario, config_hash, scenario_dict
 from coordpf_env.task import FleetTask
@@ -121,13 +139,55 @@ class PerWorldPolicy:
         return np.concatenate(acts, axis=0), state
 
 
+class LayoutAdapter:
+    """A policy fed the first ``dim`` columns of a longer observation layout.
+
+    The optional fields (S8d ``aoi``) are appended after the base layout, so the
+    leading columns are the layout the policy was built for. State and episode starts
+    pass through (a recurrent policy keeps its state).
+    """
+
+    def __init__(self, policy: Policy, dim: int) -> None:
+        self.policy = policy
+        self.dim = dim
+        self.minimal_obs = bool(getattr(policy, "minimal_obs", False))
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)[..., : self.dim]
+        return self.policy.predict(obs, state=state, episode_start=episode_start,
+                                   deterministic=deterministic)
+
+
+def policy_obs_dim(policy: Policy) -> int | None:
+    """The observation width a policy reads, when it says (``names`` or ``obs_dim``)."""
+    names = getattr(policy, "names", None)
+    if names is not None:
+        return len(names)
+    dim = getattr(policy, "obs_dim", None)
+    return int(dim) if dim is not None else None
+
+
+def fit_layout(policy: Policy, scenario: Scenario) -> Policy:
+    """``policy`` as is, or behind a :class:`LayoutAdapter` when it reads fewer columns
+    than ``scenario``'s observation layout holds (see the module docstring)."""
+    dim = policy_obs_dim(policy)
+    minimal = bool(getattr(policy, "minimal_obs", False))
+    width = len(observation_names(scenario, minimal))
+    if dim is None or dim >= width:
+        return policy
+    return LayoutAdapter(policy, dim)
+
+
 def make_policy(spec: str, scenario: Scenario, cases: Sequence[Case],
                 trust: bool = False) -> Policy:
     """The batch policy of ``spec`` for the cases of one scenario.
 
-    Every spec goes through :func:`agents.policies.load_policy`, except that the
-    random floor gets one generator per case (seeded from the case, and from
-    ``random:seed=S``), so a case's result does not depend on the others in its batch.
+    Every spec goes through :func:`agents.policies.load_policy` (and
+    :func:`fit_layout`), except that the random floor gets one generator per case
+    (seeded from the case, and from ``random:seed=S``), so a case's result does not
+    depend on the others in its batch.
     """
     policy = load_policy(spec, scenario, trust=trust)
     if isinstance(policy, RandomPolicy):
@@ -135,7 +195,7 @@ def make_policy(spec: str, scenario: Scenario, cases: Sequence[Case],
         base = int(float(params.get("seed", 0)))
         return PerWorldPolicy([RandomPolicy(_random_seed(c, base)) for c in cases],
                               scenario.n_vehicles)
-    return policy
+    return fit_layout(policy, scenario)
 
 
 # --------------------------------------------------------------------------- simulation
@@ -351,6 +411,7 @@ class BenchConfig:
     #: ``spec: loaded FILE (N training steps ...)`` of each trained policy (printed)
     loaded: list[str] = field(default_factory=list)
     ray_address: str | None = None
+    version: str = SUITE_VERSION
 
 
 def _positive_int(name: str) -> Callable[[str], int]:
@@ -382,7 +443,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "SB3 folder (*.zip, *.pkl) needs --trust (loading it runs code "
                              "stored in its files).")
     p.add_argument("--suite", choices=SUITES, default="full",
-                   help=f"evaluation suite ({SUITE_VERSION})")
+                   help="evaluation suite: full, or the few cases CI runs (default full)")
+    p.add_argument("--suite-version", choices=SUITE_VERSIONS, default=SUITE_VERSION,
+                   help=f"suite version (default {SUITE_VERSION}, the latest; v1 is "
+                        "reproduced byte for byte)")
     p.add_argument("--policy", action="append", default=[], metavar="SPEC",
                    help="lyapunov[:gamma=0.1,...] | zero | random | ppo | RUN_DIR | "
                         "NAME=RUN1,RUN2,... (repeatable; default: lyapunov, "
@@ -448,15 +512,21 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
             parser.error(f"--reference {reference!r} is not one of the policies {labels}")
         reference = labels[0]
     scen = tuple(s.strip() for s in a.scenarios.split(",")) if a.scenarios else None
+    if scen is not None:
+        try:
+            build_suite(a.suite, a.seed, 1, scen, a.suite_version)
+        except ValueError as exc:
+            parser.error(f"--scenarios: {exc}")
     return BenchConfig(a.suite, entries, a.out, a.workers, a.seed, reference, a.cases, scen,
                        not a.no_figures, not a.no_progress, a.n_boot, a.trust, loaded,
-                       a.ray)
+                       a.ray, a.suite_version)
 
 
 def bench(cfg: BenchConfig) -> dict[str, Any]:
     """Run a benchmark and write its results folder; returns the results.json content."""
     t0 = time.perf_counter()
-    kw: dict[str, Any] = {"master_seed": cfg.seed, "scenarios": cfg.scenarios}
+    kw: dict[str, Any] = {"master_seed": cfg.seed, "scenarios": cfg.scenarios,
+                          "version": cfg.version}
     if cfg.cases is not None:
         kw["cases_per_scenario"] = cfg.cases
     suite = build_suite(cfg.suite, **kw)
@@ -473,17 +543,23 @@ def bench(cfg: BenchConfig) -> dict[str, Any]:
     if cfg.figures:
         from benchmarks.plots import plot_bars, plot_curves, plot_trajectories
 
-        figures += plot_bars(cfg.out, report["aggregates"], cfg.entries)
+        ideal = [k for k in report["aggregates"] if "@" not in k]  # v2: one panel per condition
+        figures += plot_bars(cfg.out, report["aggregates"], cfg.entries, ideal)
+        if report.get("condition_aggregates"):
+            figures += plot_bars(cfg.out, report["condition_aggregates"], cfg.entries,
+                                 prefix="bars_conditions")
         figures += plot_curves(cfg.out, results, cfg.entries, suite)
         figures += plot_trajectories(cfg.out, results, cfg.entries, suite)
     wall = time.perf_counter() - t0
     doc = {
-        "suite": suite.name, "suite_version": SUITE_VERSION, "master_seed": suite.master_seed,
+        "suite": suite.name, "suite_version": suite.version, "master_seed": suite.master_seed,
         "cases": len(suite.cases), "reference": cfg.reference, "n_boot": cfg.n_boot,
         "confidence": stats.CONFIDENCE, "metrics": METRICS,
         "software": software_versions(),
         "scenarios": {k: {"config_hash": config_hash(s), "n_vehicles": s.n_vehicles,
                           "cases": len(by[k]), "seeds": [c.seed for c in by[k]],
+                          **({"condition": by[k][0].condition}
+                             if has_condition_axis(suite.version) else {}),
                           "config": scenario_dict(s)} for k, s in suite.scenarios.items()},
         "policies": {e.label: {"runs": list(e.runs), "group": e.is_group,
                                "files": {r: _run_files(r) for r in e.runs}}
