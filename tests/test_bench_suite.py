@@ -41,11 +41,14 @@ def test_full_suite_covers_the_required_scenarios(full: bc.Suite) -> None:
 
 
 def test_seeds_are_recorded_disjoint_and_reproducible(full: bc.Suite) -> None:
-    seeds = [c.seed for c in full.cases]
+    # v1: every case its own seed (v2 pairs its conditioned cases with their bases' seeds,
+    # tests/test_bench_v2.py)
+    seeds = [c.seed for c in bc.build_suite("full", version="v1").cases]
     assert len(set(seeds)) == len(seeds)
     assert min(seeds) >= bc.EVAL_SEED_MIN
-    assert seeds == [c.seed for c in bc.build_suite("full").cases]
+    assert [c.seed for c in full.cases] == [c.seed for c in bc.build_suite("full").cases]
     other = bc.build_suite("full", master_seed=1)
+    seeds = [c.seed for c in full.cases]
     assert not set(seeds) & {c.seed for c in other.cases}
     # a case's seed does not depend on which other scenarios the suite holds
     sub = bc.build_suite("full", scenarios=("fleet8",))
@@ -65,7 +68,7 @@ def test_training_seeds_must_stay_below_the_evaluation_range() -> None:
 
 def test_mini_is_a_subset_of_full(full: bc.Suite) -> None:
     mini = bc.build_suite("mini")
-    assert len(mini.cases) == 2
+    assert len(mini.cases) == 3 and len(bc.build_suite("mini", version="v1").cases) == 2
     assert set(mini.cases) <= set(full.cases)
 
 
@@ -86,7 +89,7 @@ def test_fixed_start_cases_are_jittered_within_bounds(full: bc.Suite) -> None:
     ({"name": "huge"}, "suite must be one of"),
     ({"master_seed": -3}, "master_seed"),
     ({"cases_per_scenario": 0}, "cases_per_scenario"),
-    ({"scenarios": ("nope",)}, "unknown suite scenario"),
+    ({"scenarios": ("nope",)}, "unknown suite v2 scenario"),
 ])
 def test_build_suite_rejects_bad_input(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -135,9 +138,9 @@ def test_cli_rejects_bad_options(argv: list[str], match: str,
 
 
 # --------------------------------------------------------------------------- end to end
-def _mini(out: Path, workers: int, figures: bool, *policies: str) -> dict:
+def _mini(out: Path, workers: int, figures: bool, *policies: str, version: str = "v2") -> dict:
     argv = ["--suite", "mini", "--out", str(out), "--workers", str(workers), "--no-progress",
-            "--n-boot", "300"]
+            "--n-boot", "300", "--suite-version", version]
     for p in policies:
         argv += ["--policy", p]
     if not figures:
@@ -156,17 +159,23 @@ def test_mini_writes_every_output(mini_run: tuple[Path, dict]) -> None:
     out, doc = mini_run
     names = {p.name for p in out.iterdir()}
     expected = {"results.md", "cases.csv", "results.json", "curves_circle.png",
-                "trajectories_circle.png", *(f"bars_{m}.png" for m in records.BAR_METRICS)}
+                "trajectories_circle.png", "curves_circle@harsh.png",
+                "trajectories_circle@harsh.png", *(f"bars_{m}.png" for m in records.BAR_METRICS),
+                *(f"bars_conditions_{m}.png" for m in records.BAR_METRICS)}
     assert expected <= names
     assert all((out / n).stat().st_size > 0 for n in expected)
     assert doc["suite_version"] == bc.SUITE_VERSION and doc["master_seed"] == bc.MASTER_SEED
     assert doc["scenarios"]["circle"]["config_hash"] == config_hash(SCENARIOS["circle"])
     assert doc["software"]["numpy"] == np.__version__
     rows = list(csv.DictReader((out / "cases.csv").open()))
-    assert len(rows) == 4 and {r["policy"] for r in rows} == {"lyapunov", "zero"}
+    assert len(rows) == 6 and {r["policy"] for r in rows} == {"lyapunov", "zero"}
     assert {int(r["seed"]) for r in rows} == {c.seed for c in bc.build_suite("mini").cases}
+    assert [r["condition"] for r in rows[:3]] == ["none", "none", "harsh"]
+    assert doc["scenarios"]["circle@harsh"]["condition"] == "harsh"
+    assert set(doc["condition_aggregates"]) == {"none", "harsh"}
     text = (out / "results.md").read_text()
     assert "## Suite level" in text and "### circle" in text and "| zero | mean |" in text
+    assert "### circle@harsh" in text and "| harsh | zero | mean |" in text
 
 
 def test_mini_ranks_the_reference_above_the_zero_policy(mini_run: tuple[Path, dict]) -> None:
@@ -176,8 +185,11 @@ def test_mini_ranks_the_reference_above_the_zero_policy(mini_run: tuple[Path, di
             ref, zero = cells["lyapunov"][metric]["mean"], cells["zero"][metric]["mean"]
             if order is None:
                 continue
-            if metric == "terminated":  # neither leaves the corridor on these cases
-                assert ref <= zero, (scope, metric)
+            # neither leaves the corridor on these cases; under every condition at once
+            # (noise) neither meets S7's convergence thresholds
+            if metric == "terminated" or (metric in ("success", "convergence_time")
+                                          and "harsh" in scope):
+                assert (ref <= zero) if order == "lower" else (ref >= zero), (scope, metric)
             elif order == "lower":
                 assert ref < zero, (scope, metric, ref, zero)
             else:
@@ -195,7 +207,8 @@ def test_mini_csv_is_byte_identical_across_runs_and_workers(
 
 def test_mini_group_of_runs_gets_iqm_and_improvement(tmp_path: Path) -> None:
     """Two 'training runs' (two gain settings) aggregated as one group."""
-    doc = _mini(tmp_path, 1, False, "lyapunov", "g=lyapunov:gamma=0.5,lyapunov:gamma=0.2")
+    doc = _mini(tmp_path, 1, False, "lyapunov", "g=lyapunov:gamma=0.5,lyapunov:gamma=0.2",
+                version="v1")
     cell = doc["aggregates"]["suite"]["g"]["formation_rms"]
     assert cell["runs"] == 2 and cell["cases"] == 2
     assert cell["iqm_lo"] <= cell["iqm"] <= cell["iqm_hi"]
