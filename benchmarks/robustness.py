@@ -69,6 +69,7 @@ METRIC = "formation_rms_last_half"
 METRIC_LABEL = "formation error RMS, 2nd half of the episode [m]"
 #: also written to the CSV/JSON: the whole episode's RMS (dominated by the initial transient)
 WHOLE = "formation_rms"
+WHOLE_LABEL = "formation error RMS, whole episode [m]"
 #: the controllers drawn by default: the paper's law, its gamma = 0.1 variant, and the
 #: current-compensating ILOS baseline where this checkout has it
 DEFAULT_POLICIES: tuple[str, ...] = ("lyapunov", "lyapunov:gamma=0.1",
@@ -166,6 +167,7 @@ class RobustnessConfig:
     horizon: float | None = None
     n_boot: int = stats.N_BOOT
     figures: bool = True
+    replot: bool = False
 
 
 def base_scenario(cfg: RobustnessConfig) -> Scenario:
@@ -253,7 +255,8 @@ def _plt() -> Any:
 
 def plot(out: FsPath, doc: dict[str, Any]) -> list[FsPath]:
     """``robustness_<sweep>.png``: the score against the swept quantity, one curve per
-    controller with its 95% bootstrap band; the link sweep has one panel per latency."""
+    controller with its 95% bootstrap band; the link sweep has one panel per latency
+    and a second row with the whole episode's RMS."""
     plt = _plt()
     files = []
     rows = doc["rows"]
@@ -264,8 +267,8 @@ def plot(out: FsPath, doc: dict[str, Any]) -> list[FsPath]:
         "link": "packet loss rate [%]",
         "current": f"cross-current speed [m/s] (v_1^d = {doc['v1_d']} m/s)"
         if doc["v1_d"] else "cross-current speed",
-        "noise": (f"sensing noise scale [x (position {sens['position_std']:g} m, heading "
-                  f"{sens['heading_std']:g} rad, speed {sens['speed_std']:g} m/s), 1 sigma]"),
+        "noise": (f"sensing noise scale [x]: 1 = 1 sigma of position {sens['position_std']:g} m,"
+                  f"\nheading {sens['heading_std']:g} rad, speed {sens['speed_std']:g} m/s"),
     }
     titles = {
         "link": (f"sigma_1 link: a packet every {doc['link']['period']:g} s, bursty losses "
@@ -276,29 +279,39 @@ def plot(out: FsPath, doc: dict[str, Any]) -> list[FsPath]:
     for sweep in dict.fromkeys(r["sweep"] for r in rows):
         mine = [r for r in rows if r["sweep"] == sweep]
         panels = list(dict.fromkeys(r["latency"] for r in mine))
-        fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels) + 0.8, 3.9),
-                                 squeeze=False, sharey=True, layout="constrained")
-        for ax, lat in zip(axes[0], panels, strict=True):
-            for i, spec in enumerate(doc["policies"]):
-                pts = sorted((r for r in mine if r["latency"] == lat and r["policy"] == spec),
-                             key=lambda r: r["x"])
-                x = np.array([r["x"] for r in pts])
-                if sweep == "link":
-                    x = 100.0 * x
-                elif sweep == "current" and doc["v1_d"]:
-                    x = x * doc["v1_d"]
-                col = colors[i % len(colors)]
-                ax.plot(x, [r["mean"] for r in pts], "o-", ms=3, lw=1.4, color=col,
-                        label=spec if lat == panels[0] else None)
-                ax.fill_between(x, [r["lo"] for r in pts], [r["hi"] for r in pts],
-                                color=col, alpha=0.2, lw=0)
-            ax.set_xlabel(xlabels[sweep], fontsize=8)
-            ax.grid(alpha=0.3)
-            ax.tick_params(labelsize=8)
-            ax.set_ylim(bottom=0.0)
-            if lat is not None:
-                ax.set_title(f"latency {lat:g} s", fontsize=9)
-        axes[0, 0].set_ylabel(METRIC_LABEL, fontsize=8)
+        # the link leaves micrometres once converged (the followers' prediction of sigma_1
+        # is exact while the leader runs at v_1^d): a log axis, and the whole episode too
+        scores = [("", METRIC_LABEL)] + ([("whole_", WHOLE_LABEL)] if sweep == "link" else [])
+        fig, axes = plt.subplots(len(scores), len(panels),
+                                 figsize=(max(6.0, 4.2 * len(panels) + 0.8),
+                                          3.3 * len(scores) + 0.8),
+                                 squeeze=False, sharey="row", layout="constrained")
+        for row, (key, ylabel) in enumerate(scores):
+            for ax, lat in zip(axes[row], panels, strict=True):
+                for i, spec in enumerate(doc["policies"]):
+                    pts = sorted((r for r in mine if r["latency"] == lat
+                                  and r["policy"] == spec), key=lambda r: r["x"])
+                    x = np.array([r["x"] for r in pts])
+                    if sweep == "link":
+                        x = 100.0 * x
+                    elif sweep == "current" and doc["v1_d"]:
+                        x = x * doc["v1_d"]
+                    col = colors[i % len(colors)]
+                    ax.plot(x, [r[key + "mean"] for r in pts], "o-", ms=3, lw=1.4, color=col,
+                            label=spec if row == 0 and lat == panels[0] else None)
+                    ax.fill_between(x, [r[key + "lo"] for r in pts],
+                                    [r[key + "hi"] for r in pts], color=col, alpha=0.2, lw=0)
+                ax.set_xlabel(xlabels[sweep], fontsize=8)
+                ax.grid(alpha=0.3)
+                ax.tick_params(labelsize=8)
+                if sweep == "link" and row == 0:
+                    ax.set_yscale("log")
+                else:
+                    ax.set_ylim(bottom=0.0)
+                if lat is not None:
+                    ax.set_title(f"latency {lat:g} s", fontsize=9)
+            axes[row, 0].set_ylabel(ylabel + (" (log axis)" if sweep == "link" and row == 0
+                                              else ""), fontsize=8)
         handles, labels = axes[0, 0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
         fig.suptitle(f"{doc['scenario']}: {titles[sweep]}\nmean over {cases} cases, 95% "
@@ -374,6 +387,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="episode horizon [s] (default the scenario's; for quick looks)")
     p.add_argument("--n-boot", type=_positive_int("--n-boot"), default=stats.N_BOOT)
     p.add_argument("--no-figures", action="store_true", help="CSV and JSON only")
+    p.add_argument("--replot", action="store_true",
+                   help="only redraw the figures from OUT/robustness.json (no simulation)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -382,6 +397,10 @@ def parse_args(argv: Sequence[str]) -> tuple[RobustnessConfig, bool]:
     """Command line -> (config, progress); every input checked before any work."""
     parser = build_parser()
     a = parser.parse_args(list(argv))
+    if a.replot:
+        if not (a.out / "robustness.json").is_file():
+            parser.error(f"--replot: no robustness.json in {str(a.out)!r}")
+        return RobustnessConfig(a.out, replot=True), False
     policies = tuple(a.policy) or DEFAULT_POLICIES
     horizon = None if a.horizon is None else a.horizon[0]
     cfg = RobustnessConfig(a.out, a.scenario, policies, a.cases, a.workers, a.sweeps, a.loss,
@@ -415,6 +434,11 @@ def main(argv: list[str] | None = None) -> int:
     cfg, progress = parse_args(args)
 
     def body() -> int:
+        if cfg.replot:
+            doc = json.loads((cfg.out / "robustness.json").read_text())
+            require(("matplotlib",), "the figures")
+            print(f"robustness: redrew {', '.join(f.name for f in plot(cfg.out, doc))}")
+            return 0
         doc = run(cfg, progress)
         cfg.out.mkdir(parents=True, exist_ok=True)
         write_csv(cfg.out / "robustness.csv", doc)
