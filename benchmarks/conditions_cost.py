@@ -47,6 +47,7 @@ import numpy as np
 
 # only what existed before S8 is imported at module level: the --worker mode runs this
 # file against an older checkout
+from coordpf_env.commandline import CommandParser
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import FleetTask
 
@@ -206,8 +207,8 @@ def machine() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.conditions_cost",
-                                description=__doc__.split("\n\n")[0])
+    p = CommandParser(prog="python -m benchmarks.conditions_cost",
+                      description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="paper", help="scenario preset (default paper, N = 2)")
     p.add_argument("--seconds", type=float, default=0.4, help="wall time per timing [s]")
     p.add_argument("--repeats", type=int, default=7, help="repeats of the interleaved timings")
