@@ -10,7 +10,8 @@ entries are the paper's error space and form the ``minimal`` observation.
 Optional fields (:data:`OPTIONAL_NAMES`, default None in :class:`Obs`) are appended
 after the base layout (full or minimal) when a scenario needs them
 (:func:`observation_extras`): ``aoi``, the age of the leader's datum, when sigma_1
-travels over a link (S8d). A scenario's layout is :func:`observation_names`.
+travels over a link (S8d); ``r``, ``sway``, ``beta`` for the dynamic vehicle models
+(S9). A scenario's layout is :func:`observation_names`.
 """
 
 from __future__ import annotations
@@ -43,10 +44,12 @@ class Obs(NamedTuple):
 
     s_e: Annotated[FloatArray, _Meta("m", "along-track error in the target's Frenet frame (S2)")]
     y_e: Annotated[FloatArray, _Meta("m", "cross-track error, left-positive (S2)")]
-    psi_e: Annotated[FloatArray, _Meta("rad", "heading error, wrapped to (-pi, pi] (S2)")]
+    psi_e: Annotated[FloatArray, _Meta(
+        "rad", "heading error, wrapped to (-pi, pi] (S2; auv3dof: of the course psi + beta, S9)")]
     delta_s: Annotated[FloatArray, _Meta(
         "m", "coordination error s_i^d - s_i (S4); 0 for the leader")]
-    v: Annotated[FloatArray, _Meta("m/s", "forward speed")]
+    v: Annotated[FloatArray, _Meta(
+        "m/s", "forward speed (auv3dof: the total speed v_t = |(surge, sway)|, S9)")]
     kappa: Annotated[FloatArray, _Meta("1/m", "curvature of the own path at the target")]
     dkappa: Annotated[FloatArray, _Meta("1/m^2", "its derivative along the own path")]
     s_dot: Annotated[FloatArray, _Meta("m/s", "target speed k1 s_e + v cos psi_e (S2)")]
@@ -56,6 +59,11 @@ class Obs(NamedTuple):
     aoi: Annotated[FloatArray | None, _Meta(
         "s", "age of the follower's last sigma_1 packet, t - t_sent (S8d; 0 for the leader; "
         "only with Scenario.conditions.link)")] = None
+    r: Annotated[FloatArray | None, _Meta(
+        "rad/s", "yaw rate (S9; dynamic_unicycle and auv3dof only)")] = None
+    sway: Annotated[FloatArray | None, _Meta("m/s", "sway speed (S9; auv3dof only)")] = None
+    beta: Annotated[FloatArray | None, _Meta(
+        "rad", "sideslip atan2(sway, surge) = psi_W - psi (S9; auv3dof only)")] = None
 
 
 def _fields() -> tuple[ObsField, ...]:
@@ -80,6 +88,7 @@ def observation_extras(scenario: Scenario) -> tuple[str, ...]:
     extras = []
     if cond is not None and cond.link is not None and scenario.n_vehicles > 1:
         extras.append("aoi")
+    extras.extend(scenario.vehicle.obs_fields)  # S9: r (and sway, beta for the AUV)
     return tuple(extras)
 
 
