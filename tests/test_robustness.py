@@ -27,9 +27,9 @@ def test_points_carry_the_swept_condition() -> None:
     # above 75 % loss a mean burst of 3 is impossible: the shortest one, loss / (1 - loss)
     hi = rb.conditions_for(rb.Point("link", 0.9, 0.0), paper).link
     assert hi is not None and hi.burst == pytest.approx(9.0) and hi.loss == 0.9
-    fast = dataclasses.replace(paper, v1_d=1.5)
+    fast = dataclasses.replace(paper, v1_d=1.2)
     cur = rb.conditions_for(rb.Point("current", 0.5), fast).current
-    assert cur is not None and cur.speed == 0.5 * 1.5 and cur.direction == PAPER_CURRENT.direction
+    assert cur is not None and cur.speed == 0.5 * 1.2 and cur.direction == PAPER_CURRENT.direction
     sen = rb.conditions_for(rb.Point("noise", 2.0), paper).sensing
     assert sen is not None and sen.position_std == 2 * PAPER_SENSING.position_std
     assert sen.heading_std == 2 * PAPER_SENSING.heading_std
