@@ -36,7 +36,10 @@ the observation (:func:`coordpf_env.observation.observation_names`). A policy th
 reads a shorter layout (a PPO model trained without the field, a controller built for
 the base layout) gets the leading columns it was built for (:class:`LayoutAdapter`):
 the extras come after the base layout, and the link still acts through the delta_s
-and v_d it perturbs.
+and v_d it perturbs. A trained policy that :func:`agents.policies.load_policy` refuses
+for a conditioned scenario's layout is loaded for the same scenario without its
+conditions (:func:`load_for`), so a policy trained in the ideal world is benchmarked
+under every condition.
 """
 
 from __future__ import annotations
@@ -181,16 +184,31 @@ def fit_layout(policy: Policy, scenario: Scenario) -> Policy:
     return LayoutAdapter(policy, dim)
 
 
+def load_for(spec: str, scenario: Scenario, trust: bool = False) -> Policy:
+    """:func:`agents.policies.load_policy` of ``spec`` for ``scenario``; a trained policy
+    whose observation layout is that of the scenario without its operating conditions
+    (a PPO model trained in the ideal world, without the S8d ``aoi``) is loaded for the
+    ideal scenario and fed the leading columns it reads (:func:`fit_layout`)."""
+    try:
+        return load_policy(spec, scenario, trust=trust)
+    except ValueError:
+        if scenario.conditions is None:
+            raise
+        # the same spec against the scenario without conditions (only its layout differs);
+        # a spec that is bad for another reason fails again here with its own message
+        return load_policy(spec, dataclasses.replace(scenario, conditions=None), trust=trust)
+
+
 def make_policy(spec: str, scenario: Scenario, cases: Sequence[Case],
                 trust: bool = False) -> Policy:
     """The batch policy of ``spec`` for the cases of one scenario.
 
-    Every spec goes through :func:`agents.policies.load_policy` (and
+    Every spec goes through :func:`agents.policies.load_policy` (:func:`load_for`, and
     :func:`fit_layout`), except that the random floor gets one generator per case
     (seeded from the case, and from ``random:seed=S``), so a case's result does not
     depend on the others in its batch.
     """
-    policy = load_policy(spec, scenario, trust=trust)
+    policy = load_for(spec, scenario, trust)
     if isinstance(policy, RandomPolicy):
         params = dict(p.split("=", 1) for p in spec.partition(":")[2].split(",") if p)
         base = int(float(params.get("seed", 0)))

@@ -253,3 +253,19 @@ def test_condition_aggregates_match_an_independent_computation(tmp_path: Path) -
     write_cases_csv(tmp_path / "v1.csv", results, v1)
     assert "condition" not in (tmp_path / "v1.csv").read_text().splitlines()[0].split(",")
     assert not math.isnan(agg["lossy"]["q"]["formation_rms"]["iqm"])
+
+
+def test_a_policy_trained_without_extras_runs_under_a_link() -> None:
+    """The shipped PPO policy (base layout) on a conditioned scenario: loaded for the ideal
+    scenario, fed the base columns, acting as the PPO policy does on them."""
+    pytest.importorskip("stable_baselines3")
+    from agents.policies import load_policy
+
+    sc = bc.build_suite("mini").scenarios["circle@harsh"]
+    policy = bs.make_policy("ppo", sc, ())
+    assert isinstance(policy, bs.LayoutAdapter) and policy.dim == OBS_DIM
+    ppo = load_policy("ppo", SCENARIOS["circle"])
+    obs = np.random.default_rng(0).normal(size=(6, OBS_DIM + 1))
+    assert np.array_equal(policy.predict(obs)[0], ppo.predict(obs[:, :OBS_DIM])[0])
+    with pytest.raises(ValueError, match="no such file"):
+        bs.make_policy("runs/none", sc, ())
