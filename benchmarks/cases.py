@@ -107,7 +107,7 @@ TRAINING_CONFIG: dict = {
 MINI_CASES: tuple[tuple[str, int], ...] = (("circle", 0), ("circle", 1))
 #: The CI suite of v2: v1's two cases and one case under every condition at once.
 MINI_CASES_V2: tuple[tuple[str, int], ...] = (*MINI_CASES, ("circle@harsh", 0))
-SUITES = ("full", "mini")
+SUITES = ("full", "mini", "dynamics")
 
 
 def _hard() -> dict[str, Scenario]:
@@ -198,6 +198,26 @@ def _conditions_axis() -> dict[str, Scenario]:
                                                    conditions=c)
             for b in CONDITION_BASES for k, c in CONDITIONS.items()}
 
+
+#: The dynamics axis of v2 (SPEC S9): the vehicle-model presets and the AUV in the
+#: paper's cross current. It is a suite of its own (``--suite dynamics``), not rows of
+#: ``full``: the kinematic learned policies and ILOS command a unicycle's acceleration
+#: and yaw rate and cannot act on force/torque models (their layouts differ too), so
+#: holding these cases apart keeps ``full``'s table complete for every policy.
+DYNAMICS_PRESETS: tuple[str, ...] = ("paper_dynamic", "paper_auv", "auv_pipeline")
+
+
+def _dynamics_axis() -> dict[str, Scenario]:
+    out = {k: SCENARIOS[k] for k in DYNAMICS_PRESETS}
+    name = conditioned("paper_auv", "current")
+    out[name] = dataclasses.replace(SCENARIOS["paper_auv"], name=name,
+                                    conditions=CONDITIONS["current"])
+    return out
+
+
+#: The scenarios of the dynamics suite of each version (none in v1).
+VERSION_DYNAMICS: Mapping[str, Mapping[str, Scenario]] = MappingProxyType({
+    "v1": MappingProxyType({}), "v2": MappingProxyType(_dynamics_axis())})
 
 #: Every scenario of the full suite of each version, in suite order.
 VERSION_SCENARIOS: Mapping[str, Mapping[str, Scenario]] = MappingProxyType({
@@ -336,12 +356,13 @@ def build_suite(name: str = "full", master_seed: int = MASTER_SEED,
                 cases_per_scenario: int = CASES_PER_SCENARIO,
                 scenarios: tuple[str, ...] | None = None,
                 version: str = SUITE_VERSION) -> Suite:
-    """The ``full`` or ``mini`` suite of ``version``.
+    """The ``full``, ``mini`` or ``dynamics`` suite of ``version``.
 
     Args:
-        name: ``"full"`` (every scenario of :data:`VERSION_SCENARIOS` ``[version]``) or
+        name: ``"full"`` (every scenario of :data:`VERSION_SCENARIOS` ``[version]``),
             ``"mini"`` (the cases of :data:`VERSION_MINI` ``[version]``, a subset of the
-            full suite).
+            full suite) or ``"dynamics"`` (every scenario of :data:`VERSION_DYNAMICS`
+            ``[version]``, from v2).
         master_seed: the seed every case seed derives from.
         cases_per_scenario: cases per scenario of the full suite (fewer only for
             quick looks; the published numbers use the default).
@@ -354,7 +375,9 @@ def build_suite(name: str = "full", master_seed: int = MASTER_SEED,
         raise ValueError(f"suite version must be one of {SUITE_VERSIONS}, got {version!r}")
     _check_int("master_seed", master_seed)
     _check_int("cases_per_scenario", cases_per_scenario, 1)
-    table = VERSION_SCENARIOS[version]
+    table = VERSION_DYNAMICS[version] if name == "dynamics" else VERSION_SCENARIOS[version]
+    if name == "dynamics" and not table:
+        raise ValueError(f"suite version {version!r} has no dynamics suite (from v2 on)")
     if scenarios is not None:
         unknown = sorted(set(scenarios) - set(table))
         if unknown:
@@ -376,7 +399,8 @@ def horizon_of(case: Case) -> float:
 
 
 __all__ = [
-    "CASES_PER_SCENARIO", "CONDITIONS", "CONDITION_BASES", "Case", "EVAL_SEED_MIN",
+    "CASES_PER_SCENARIO", "CONDITIONS", "CONDITION_BASES", "Case", "DYNAMICS_PRESETS",
+    "EVAL_SEED_MIN", "VERSION_DYNAMICS",
     "FIXED_JITTER", "HARD_SCENARIOS", "MASTER_SEED", "MINI_CASES", "MINI_CASES_V2",
     "NO_CONDITION", "SUITES", "SUITE_SCENARIOS", "SUITE_VERSION", "SUITE_VERSIONS", "Suite",
     "TRAINING_CONFIG", "TRAINING_CURRICULUM", "TRAINING_PRESETS", "VERSION_MINI",

@@ -92,6 +92,9 @@ from coordpf_env.task import FleetTask
 
 REFERENCE = "lyapunov"
 DEFAULT_POLICIES = ("lyapunov", "lyapunov:gamma=0.1")
+#: the dynamics suite's defaults: the S9 reference (backstepping on S5 with gamma = 0.1,
+#: :class:`baselines.backstepping.BacksteppingGains`) and the same with the paper's gamma
+DYNAMICS_POLICIES = ("lyapunov", "lyapunov:gamma=1")
 FLOORS = ("zero", "random")
 
 #: points kept of each error-over-time series
@@ -462,7 +465,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "SB3 folder (*.zip, *.pkl) needs --trust (loading it runs code "
                              "stored in its files).")
     p.add_argument("--suite", choices=SUITES, default="full",
-                   help="evaluation suite: full, or the few cases CI runs (default full)")
+                   help="evaluation suite: full, the few cases CI runs (mini), or the vehicle "
+                        "dynamics presets of SPEC S9 (dynamics, v2; the policies must act on "
+                        "force/torque models: lyapunov is backstepping there) (default full)")
     p.add_argument("--suite-version", choices=SUITE_VERSIONS, default=SUITE_VERSION,
                    help=f"suite version (default {SUITE_VERSION}, the latest; v1 is "
                         "reproduced byte for byte)")
@@ -500,7 +505,10 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
     """Command line -> :class:`BenchConfig` (argparse exits with status 2 on bad input)."""
     parser = build_parser()
     a = parser.parse_args(list(argv))
-    specs = list(a.policy) or [*DEFAULT_POLICIES, *(["ppo"] if PRETRAINED.is_dir() else [])]
+    if a.suite == "dynamics":  # backstepping (gamma = 0.1 by default there) and gamma = 1
+        specs = list(a.policy) or list(DYNAMICS_POLICIES)
+    else:
+        specs = list(a.policy) or [*DEFAULT_POLICIES, *(["ppo"] if PRETRAINED.is_dir() else [])]
     if a.floors:
         specs += [f for f in FLOORS if f not in specs]
     loaded: list[str] = []
@@ -519,6 +527,15 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
             policy = check_spec(r, a.trust)
             if isinstance(policy, PPOPolicy):
                 loaded.append(f"{r}: {policy.describe()}")
+        if a.suite == "dynamics":  # every policy must act on every vehicle model (S9)
+            suite = build_suite("dynamics", a.seed, 1, None, a.suite_version)
+            for r in runs:
+                for name, sc in suite.scenarios.items():
+                    try:
+                        load_for(r, sc, a.trust)
+                    except ValueError as exc:
+                        raise ValueError(f"policy {r!r} cannot act on dynamics scenario "
+                                         f"{name!r}: {exc}") from None
     except ValueError as exc:
         if a.debug:
             raise

@@ -269,3 +269,30 @@ def test_a_policy_trained_without_extras_runs_under_a_link() -> None:
     assert np.array_equal(policy.predict(obs)[0], ppo.predict(obs[:, :OBS_DIM])[0])
     with pytest.raises(ValueError, match="no such file"):
         bs.make_policy("runs/none", sc, ())
+
+
+# --------------------------------------------------------------------------- dynamics suite
+def test_dynamics_suite_holds_the_vehicle_model_presets() -> None:
+    suite = bc.build_suite("dynamics")
+    by = suite.by_scenario()
+    assert list(by) == ["paper_dynamic", "paper_auv", "auv_pipeline", "paper_auv@current"]
+    assert all(len(v) == bc.CASES_PER_SCENARIO for v in by.values())
+    assert {s.vehicle.name for s in suite.scenarios.values()} == {"dynamic_unicycle", "auv3dof"}
+    cur = suite.scenarios["paper_auv@current"]
+    assert cur.conditions == bc.CONDITIONS["current"]
+    assert cur.vehicle == SCENARIOS["paper_auv"].vehicle
+    # paired with the ideal AUV cases: the same seeds and starts
+    for a, b in zip(by["paper_auv"], by["paper_auv@current"], strict=True):
+        assert a.seed == b.seed and a.scenario.start == b.scenario.start
+    assert not set(suite.scenarios) & set(bc.build_suite("full").scenarios)
+    with pytest.raises(ValueError, match="no dynamics suite"):
+        bc.build_suite("dynamics", version="v1")
+
+
+def test_dynamics_suite_refuses_a_policy_that_cannot_act(capsys) -> None:
+    with pytest.raises(SystemExit):
+        bs.parse_args(["--suite", "dynamics", "--policy", "lyapunov", "--policy", "ilos"])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "policy 'ilos' cannot act on dynamics scenario 'paper_dynamic'" in err
+    cfg = bs.parse_args(["--suite", "dynamics"])
+    assert [e.label for e in cfg.entries] == list(bs.DYNAMICS_POLICIES)
