@@ -185,6 +185,7 @@ def test_resume_continues_from_the_newest_state(tmp_path, capsys) -> None:
     best_file = out / "best" / "state.json"
     best_meta = json.loads(best_file.read_text())
     best_meta["eval_formation_rms"] = 1e-9  # unbeatable: the resumed run must keep this best
+    best_meta.pop("eval_score", None)  # a state saved before eval.select_by: the RMS is the score
     best_file.write_text(json.dumps(best_meta))
     assert cli.main(["train", "ppo", "--out", str(out), "--resume", "--timesteps", "20000"]) == 0
     assert json.loads(best_file.read_text()) == best_meta
