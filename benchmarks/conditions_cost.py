@@ -34,7 +34,6 @@ import argparse
 import dataclasses
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -47,6 +46,7 @@ import numpy as np
 
 # only what existed before S8 is imported at module level: the --worker mode runs this
 # file against an older checkout
+from benchmarks.env_throughput import machine
 from coordpf_env.commandline import CommandParser
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import FleetTask
@@ -193,17 +193,6 @@ def compare_table(other: FsPath, scenario: str, budget: float, repeats: int,
         lines.append(f"| {w} | {1e6 * statistics.median(a):,.1f} | "
                      f"{1e6 * statistics.median(b):,.1f} | {summary(ratio)} |")
     return lines, raw
-
-
-def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    return (f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}, "
-            f"Python {sys.version.split()[0]}, numpy {np.__version__}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -59,6 +59,7 @@ from benchmarks.cases import (
     make_case,
 )
 from benchmarks.suite import Job, check_spec, run_jobs, software_versions
+from benchmarks.suite import positive_int as _positive_int
 from coordpf_env.commandline import CommandParser, check_output_dir, require, run_command
 from coordpf_env.conditions import Conditions, ConstantCurrent, Link, Sensing
 from coordpf_env.scenario import PAPER_CURRENT, PAPER_LINK, PAPER_SENSING, Scenario, config_hash
@@ -338,18 +339,6 @@ def _floats(name: str, lo: float, hi: float, hi_open: bool = False) -> Any:
             raise argparse.ArgumentTypeError(f"{name} must be comma-separated numbers in "
                                              f"[{lo:g}, {hi:g}{end}, got {text!r}")
         return vals
-    return conv
-
-
-def _positive_int(name: str) -> Any:
-    def conv(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            v = 0
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1, got {text!r}")
-        return v
     return conv
 
 

@@ -436,7 +436,8 @@ class BenchConfig:
     version: str = SUITE_VERSION
 
 
-def _positive_int(name: str) -> Callable[[str], int]:
+def positive_int(name: str) -> Callable[[str], int]:
+    """An argparse type: an integer >= 1, a one-line error naming ``name`` otherwise."""
     def conv(text: str) -> int:
         try:
             v = int(text)
@@ -480,15 +481,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", default=REFERENCE,
                    help="label of the reference policy (default lyapunov)")
     p.add_argument("--out", type=FsPath, default=FsPath("bench_out"), help="results folder")
-    p.add_argument("--workers", type=_positive_int("--workers"), default=os.cpu_count() or 1,
+    p.add_argument("--workers", type=positive_int("--workers"), default=os.cpu_count() or 1,
                    help="worker processes (default: all cores)")
     p.add_argument("--seed", type=_nonneg_int, default=MASTER_SEED,
                    help=f"master seed of the cases and bootstraps (default {MASTER_SEED})")
-    p.add_argument("--cases", type=_positive_int("--cases"), default=None,
+    p.add_argument("--cases", type=positive_int("--cases"), default=None,
                    help="cases per scenario (full suite; fewer for a quick look)")
     p.add_argument("--scenarios", default=None,
                    help="comma-separated scenario names (a subset of the full suite)")
-    p.add_argument("--n-boot", type=_positive_int("--n-boot"), default=N_BOOT,
+    p.add_argument("--n-boot", type=positive_int("--n-boot"), default=N_BOOT,
                    help=f"bootstrap resamples (default {N_BOOT})")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
