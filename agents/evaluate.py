@@ -132,7 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``coordpf eval``."""
-    from agents.policies import PPOPolicy, load_policy, needs_rl
+    from agents.policies import PPOPolicy, fit_layout, load_for, needs_rl
+    from coordpf_env.scenario import get_scenario
 
     args = build_parser().parse_args(list(argv) if argv is not None else None)
 
@@ -141,9 +142,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_output_file(args.json, "--json")
         if needs_rl(args.policy):
             require(("torch", "stable_baselines3"), f"evaluating {args.policy!r}")
-        policy = load_policy(args.policy, args.scenario, trust=args.trust)
+        scenario = get_scenario(args.scenario)  # an ideal-world model runs on S8 layouts
+        policy = load_for(args.policy, scenario, trust=args.trust)
         if isinstance(policy, PPOPolicy):
             print(f"coordpf eval: {policy.describe()}")
+        policy = fit_layout(policy, scenario)
         result = evaluate(policy, args.scenario, args.episodes, args.seed)
         print(format_table(result, f"policy {args.policy} on {result.scenario}: "
                                    f"{args.episodes} episode(s), seeds {args.seed}.."

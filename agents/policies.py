@@ -386,3 +386,61 @@ def run_config(path: str | FsPath) -> dict[str, Any]:
                                      f"({err})") from None
             return doc if isinstance(doc, dict) else {}
     return {}
+
+
+# --------------------------------------------------------------------------- layouts
+class LayoutAdapter:
+    """A policy fed the first ``dim`` columns of a longer observation layout.
+
+    The optional fields (S8d ``aoi``) are appended after the base layout, so the
+    leading columns are the layout the policy was built for. State and episode starts
+    pass through (a recurrent policy keeps its state).
+    """
+
+    def __init__(self, policy: Policy, dim: int) -> None:
+        self.policy = policy
+        self.dim = dim
+        self.minimal_obs = bool(getattr(policy, "minimal_obs", False))
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)[..., : self.dim]
+        return self.policy.predict(obs, state=state, episode_start=episode_start,
+                                   deterministic=deterministic)
+
+
+def policy_obs_dim(policy: Policy) -> int | None:
+    """The observation width a policy reads, when it says (``names`` or ``obs_dim``)."""
+    names = getattr(policy, "names", None)
+    if names is not None:
+        return len(names)
+    dim = getattr(policy, "obs_dim", None)
+    return int(dim) if dim is not None else None
+
+
+def fit_layout(policy: Policy, scenario: Scenario) -> Policy:
+    """``policy`` as is, or behind a :class:`LayoutAdapter` when it reads fewer columns
+    than ``scenario``'s observation layout holds (optional fields come after the base
+    layout, so the leading columns are the policy's own)."""
+    dim = policy_obs_dim(policy)
+    minimal = bool(getattr(policy, "minimal_obs", False))
+    width = len(observation_names(scenario, minimal))
+    if dim is None or dim >= width:
+        return policy
+    return LayoutAdapter(policy, dim)
+
+
+def load_for(spec: str, scenario: Scenario, trust: bool = False) -> Policy:
+    """`load_policy` of ``spec`` for ``scenario``; a trained policy
+    whose observation layout is that of the scenario without its operating conditions
+    (a PPO model trained in the ideal world, without the S8d ``aoi``) is loaded for the
+    ideal scenario and fed the leading columns it reads (:func:`fit_layout`)."""
+    try:
+        return load_policy(spec, scenario, trust=trust)
+    except ValueError:
+        if scenario.conditions is None:
+            raise
+        # the same spec against the scenario without conditions (only its layout differs);
+        # a spec that is bad for another reason fails again here with its own message
+        return load_policy(spec, dataclasses.replace(scenario, conditions=None), trust=trust)

@@ -62,7 +62,15 @@ from typing import Any
 
 import numpy as np
 
-from agents.policies import PRETRAINED, PPOPolicy, load_policy, needs_rl, resolve_spec
+from agents.policies import (
+    PRETRAINED,
+    PPOPolicy,
+    fit_layout,
+    load_for,
+    load_policy,
+    needs_rl,
+    resolve_spec,
+)
 from benchmarks import stats
 from benchmarks.cases import (
     MASTER_SEED,
@@ -85,7 +93,6 @@ from coordpf_env.commandline import (
 from coordpf_env.core import FleetCore, FleetState
 from coordpf_env.episode import run_episodes
 from coordpf_env.metrics import Trajectory, episode_metrics
-from coordpf_env.observation import observation_names
 from coordpf_env.policy import Policy, RandomPolicy
 from coordpf_env.scenario import SCENARIOS, Scenario, config_hash, scenario_dict
 from coordpf_env.task import FleetTask
@@ -144,62 +151,6 @@ class PerWorldPolicy:
         acts = [np.asarray(p.predict(o, deterministic=deterministic)[0])
                 for p, o in zip(self.policies, obs, strict=True)]
         return np.concatenate(acts, axis=0), state
-
-
-class LayoutAdapter:
-    """A policy fed the first ``dim`` columns of a longer observation layout.
-
-    The optional fields (S8d ``aoi``) are appended after the base layout, so the
-    leading columns are the layout the policy was built for. State and episode starts
-    pass through (a recurrent policy keeps its state).
-    """
-
-    def __init__(self, policy: Policy, dim: int) -> None:
-        self.policy = policy
-        self.dim = dim
-        self.minimal_obs = bool(getattr(policy, "minimal_obs", False))
-
-    def predict(self, observation: np.ndarray, state: Any = None,
-                episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation)[..., : self.dim]
-        return self.policy.predict(obs, state=state, episode_start=episode_start,
-                                   deterministic=deterministic)
-
-
-def policy_obs_dim(policy: Policy) -> int | None:
-    """The observation width a policy reads, when it says (``names`` or ``obs_dim``)."""
-    names = getattr(policy, "names", None)
-    if names is not None:
-        return len(names)
-    dim = getattr(policy, "obs_dim", None)
-    return int(dim) if dim is not None else None
-
-
-def fit_layout(policy: Policy, scenario: Scenario) -> Policy:
-    """``policy`` as is, or behind a :class:`LayoutAdapter` when it reads fewer columns
-    than ``scenario``'s observation layout holds (see the module docstring)."""
-    dim = policy_obs_dim(policy)
-    minimal = bool(getattr(policy, "minimal_obs", False))
-    width = len(observation_names(scenario, minimal))
-    if dim is None or dim >= width:
-        return policy
-    return LayoutAdapter(policy, dim)
-
-
-def load_for(spec: str, scenario: Scenario, trust: bool = False) -> Policy:
-    """:func:`agents.policies.load_policy` of ``spec`` for ``scenario``; a trained policy
-    whose observation layout is that of the scenario without its operating conditions
-    (a PPO model trained in the ideal world, without the S8d ``aoi``) is loaded for the
-    ideal scenario and fed the leading columns it reads (:func:`fit_layout`)."""
-    try:
-        return load_policy(spec, scenario, trust=trust)
-    except ValueError:
-        if scenario.conditions is None:
-            raise
-        # the same spec against the scenario without conditions (only its layout differs);
-        # a spec that is bad for another reason fails again here with its own message
-        return load_policy(spec, dataclasses.replace(scenario, conditions=None), trust=trust)
 
 
 def make_policy(spec: str, scenario: Scenario, cases: Sequence[Case],

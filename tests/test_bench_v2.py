@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.policies import LayoutAdapter
 from baselines.lyapunov import LyapunovController
 from benchmarks import cases as bc
 from benchmarks import suite as bs
@@ -161,7 +162,7 @@ def test_policies_get_the_layout_they_read() -> None:
         assert np.array_equal(a.x, b.x) and np.array_equal(a.formation_error, b.formation_error)
     ideal = SCENARIOS["paper"]
     plain = bs.make_policy("lyapunov", ideal, cases)
-    assert not isinstance(plain, bs.LayoutAdapter)
+    assert not isinstance(plain, LayoutAdapter)
 
 
 def test_layout_adapter_passes_the_leading_columns_and_the_state() -> None:
@@ -175,7 +176,7 @@ def test_layout_adapter_passes_the_leading_columns_and_the_state() -> None:
             return np.zeros((observation.shape[0], 2)), "next"
 
     obs = np.arange(10.0).reshape(2, 5)
-    act, state = bs.LayoutAdapter(Probe(), 3).predict(obs, state="s0")
+    act, state = LayoutAdapter(Probe(), 3).predict(obs, state="s0")
     assert np.array_equal(seen["obs"], obs[:, :3]) and seen["state"] == "s0" and state == "next"
 
 
@@ -263,7 +264,7 @@ def test_a_policy_trained_without_extras_runs_under_a_link() -> None:
 
     sc = bc.build_suite("mini").scenarios["circle@harsh"]
     policy = bs.make_policy("ppo", sc, ())
-    assert isinstance(policy, bs.LayoutAdapter) and policy.dim == OBS_DIM
+    assert isinstance(policy, LayoutAdapter) and policy.dim == OBS_DIM
     ppo = load_policy("ppo", SCENARIOS["circle"])
     obs = np.random.default_rng(0).normal(size=(6, OBS_DIM + 1))
     assert np.array_equal(policy.predict(obs)[0], ppo.predict(obs[:, :OBS_DIM])[0])

@@ -217,3 +217,11 @@ def test_rollout_total_rounds_up_to_whole_rollouts() -> None:
     assert rollout_total(0, 1000, 192) == 1152 and rollout_total(0, 1152, 192) == 1152
     assert rollout_total(2112, 4000, 192) == 2112 + 10 * 192
     assert rollout_total(5000, 4000, 192) == 5000
+
+
+def test_eval_runs_an_ideal_world_model_on_a_link_scenario(capsys) -> None:
+    """The shipped PPO (base layout) on paper_lossy (+ aoi): fed its leading columns."""
+    pytest.importorskip("stable_baselines3")
+    assert cli.main(["eval", "--policy", "ppo", "--scenario", "paper_lossy",
+                     "--episodes", "1"]) == 0
+    assert "formation_rms" in capsys.readouterr().out
