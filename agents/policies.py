@@ -14,7 +14,9 @@ here, so they accept the same names:
 - ``"zero"``: zero commands; ``"random"`` (``"random:seed=3"``): uniform actions.
 - ``"ppo"``: the shipped policy :data:`PRETRAINED` (v0); the shipped v1 policies of
   :data:`SHIPPED` by name (``"residual_ppo_v1"``: residual PPO on the reference law,
-  issue 14; its folder's README gives its training command and held-out numbers).
+  issue 14; ``"residual_ppo_v1_conditions"``: the same under the S8 current, noise and
+  lag presets; ``"residual_ppo_v1_link"``: on the lossy-link layout, ``paper_lossy`` and
+  ``paper_harsh``; each folder's README gives its training command and held-out numbers).
 - a run folder written by ``coordpf train ppo`` or ``coordpf train sac``, or one of
   its states (``best/``, ``model/``, ``checkpoints/step_<n>/``): a
   :class:`TrainedPolicy`. In a run folder the best state by evaluation formation
@@ -67,6 +69,8 @@ PRETRAINED = FsPath(__file__).resolve().parent / "pretrained" / "ppo_v0"
 SHIPPED: dict[str, FsPath] = {
     "ppo": PRETRAINED,
     "residual_ppo_v1": PRETRAINED.parent / "residual_ppo_v1",
+    "residual_ppo_v1_conditions": PRETRAINED.parent / "residual_ppo_v1_conditions",
+    "residual_ppo_v1_link": PRETRAINED.parent / "residual_ppo_v1_link",
 }
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"

@@ -89,6 +89,7 @@ from coordpf_env.scenario import (
     SCENARIOS,
     FixedStart,
     RandomStart,
+    RewardWeights,
     Scenario,
     get_scenario,
     scenario_dict,
@@ -233,7 +234,10 @@ def scenario_from_entry(entry: Any) -> Scenario:
     """A scenario from a preset name or ``{"scenario": name, "overrides": {...}}``.
 
     Overrides are Scenario fields; ``start`` may be a dict with ``"type"`` equal to
-    ``"RandomStart"`` or ``"FixedStart"`` plus that class's fields (lists for pairs).
+    ``"RandomStart"`` or ``"FixedStart"`` plus that class's fields (lists for pairs);
+    ``reward`` may be a dict of :class:`~coordpf_env.scenario.RewardWeights` fields (the
+    others keep their defaults), e.g. ``{"heading": 0}`` to train without the heading
+    term under a current, where the right heading is a crab angle, not zero (S8a).
     """
     if isinstance(entry, str):
         return get_scenario(entry)
@@ -255,6 +259,13 @@ def scenario_from_entry(entry: Any) -> Scenario:
             overrides["start"] = classes[kind](**tupled)
         except TypeError as err:
             raise ValueError(f"bad start fields for {kind}: {err}") from err
+    reward = overrides.get("reward")
+    if isinstance(reward, Mapping):
+        try:
+            overrides["reward"] = RewardWeights(**reward)
+        except TypeError as err:
+            raise ValueError(f"bad reward fields {sorted(reward)}: allowed "
+                             f"{[f.name for f in dataclasses.fields(RewardWeights)]}") from err
     return get_scenario(entry["scenario"], **overrides)
 
 

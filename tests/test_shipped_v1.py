@@ -1,4 +1,4 @@
-"""The shipped v1 policy (agents/pretrained/residual_ppo_v1): they load by name, act
+"""The shipped v1 policies (agents/pretrained/residual_ppo_v1*): they load by name, act
 (shapes, finite, in the box) and keep their headline on two held-out cases."""
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from coordpf_env.metrics import episode_metrics  # noqa: E402
 from coordpf_env.scenario import get_scenario  # noqa: E402
 
 #: shipped v1 name -> the scenario of its headline
-HEADLINE = {"residual_ppo_v1": "paper"}
+HEADLINE = {"residual_ppo_v1": "paper", "residual_ppo_v1_conditions": "paper_current",
+            "residual_ppo_v1_link": "paper_harsh"}
 
 
 def test_every_v1_name_is_registered() -> None:
@@ -56,3 +57,15 @@ def test_shipped_headline_on_two_cases(name) -> None:
     for r, g in zip(ref, got, strict=True):
         assert g["success"] >= r["success"]
         assert g["formation_rms_last_half"] <= 2 * r["formation_rms_last_half"] + 1e-3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "scenario"), [("residual_ppo_v1_conditions", "paper_current"),
+                                                ("residual_ppo_v1_link", "paper_harsh")])
+def test_condition_policy_beats_the_paper_law(name, scenario) -> None:
+    """Their headline: lower formation RMS than the paper's law on each of the first two
+    suite-rule cases (measured on average: 2.14 against 2.20 m on `paper_current`, 2.82
+    against 2.87 m on `paper_harsh`)."""
+    ref, got = _metrics("lyapunov", scenario), _metrics(name, scenario)
+    for r, g in zip(ref, got, strict=True):
+        assert g["formation_rms"] < r["formation_rms"]

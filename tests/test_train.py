@@ -77,6 +77,20 @@ def test_curriculum_entries() -> None:
         scenario_from_entry({"scenario": "paper", "overrides": {"speed": 2}})
 
 
+def test_curriculum_reward_override() -> None:
+    from coordpf_env.scenario import RewardWeights, get_scenario
+
+    sc = scenario_from_entry({"scenario": "paper_current", "overrides": {
+        "reward": {"heading": 0.0, "effort": 0.1}}})
+    assert sc.reward == RewardWeights(cross_track=1.0, heading=0.0, along_track=0.25,
+                                      coordination=1.0, speed=0.25, effort=0.1)
+    assert sc.conditions == get_scenario("paper_current").conditions  # the rest is the preset
+    with pytest.raises(ValueError, match=r"bad reward fields \['yaw'\]: allowed"):
+        scenario_from_entry({"scenario": "paper", "overrides": {"reward": {"yaw": 1.0}}})
+    with pytest.raises(ValueError, match="heading"):
+        scenario_from_entry({"scenario": "paper", "overrides": {"reward": {"heading": -1.0}}})
+
+
 def test_load_policy_names_and_errors(tmp_path) -> None:
     lyap = load_policy("lyapunov:gamma=0.1,k2=2", "fleet5")
     assert isinstance(lyap, LyapunovController)
