@@ -26,7 +26,7 @@ import csv
 import glob
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -45,14 +45,35 @@ METRICS = {"formation_rms": ("formation RMS [m]", True),
            "success": ("S7 success", False)}
 
 
-def scenario_of(name: str) -> Scenario:
-    """A suite scenario (its hard variants included) or a preset."""
+def scenario_of(name: str, entries: Mapping[str, Scenario] | None = None) -> Scenario:
+    """A scenario named by ``--entry``, a suite scenario (its hard variants included) or a
+    preset."""
+    if entries and name in entries:
+        return entries[name]
     if name in SUITE_SCENARIOS:
         return SUITE_SCENARIOS[name]
     if name in SCENARIOS:
         return get_scenario(name)
-    raise ValueError(f"scenario {name!r}: not a suite scenario or preset; allowed: "
-                     f"{sorted(set(SUITE_SCENARIOS) | set(SCENARIOS))}")
+    raise ValueError(f"scenario {name!r}: not a suite scenario or preset (nor an --entry); "
+                     f"allowed: "
+                     f"{sorted(set(SUITE_SCENARIOS) | set(SCENARIOS) | set(entries or {}))}")
+
+
+def parse_entry(text: str) -> tuple[str, Scenario]:
+    """``"NAME=FILE"`` -> (NAME, the scenario of the curriculum entry in the JSON FILE,
+    :func:`agents.train.scenario_from_entry`), e.g. a preset under other conditions."""
+    from agents.train import scenario_from_entry
+
+    name, sep, path = text.partition("=")
+    if not sep or not name or not path:
+        raise ValueError(f"--entry expects NAME=FILE, got {text!r}")
+    if name in SUITE_SCENARIOS or name in SCENARIOS:
+        raise ValueError(f"--entry {text!r}: {name!r} is already a scenario name; pick another")
+    try:
+        doc = json.loads(FsPath(path).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"--entry {text!r}: {path} is not a readable JSON file ({err})") from err
+    return name, scenario_from_entry(doc)
 
 
 def parse_method(text: str) -> tuple[str, list[str]]:
@@ -67,7 +88,8 @@ def parse_method(text: str) -> tuple[str, list[str]]:
 
 
 def evaluate(methods: dict[str, list[str]], scenarios: Sequence[str], cases: int,
-             workers: int) -> dict[str, dict[str, np.ndarray]]:
+             workers: int, entries: Mapping[str, Scenario] | None = None,
+             ) -> dict[str, dict[str, np.ndarray]]:
     """Per policy label and metric: scores (runs, tasks), tasks = scenarios x cases.
 
     A baseline that refuses a scenario (ilos on a dynamic fleet) scores NaN there.
@@ -76,7 +98,7 @@ def evaluate(methods: dict[str, list[str]], scenarios: Sequence[str], cases: int
 
     jobs, labels = [], {}
     for sname in scenarios:
-        sc = scenario_of(sname)
+        sc = scenario_of(sname, entries)
         cs = tuple(make_case(sname, sc, i) for i in range(cases))
         for base in BASELINES:
             try:
@@ -252,6 +274,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--method", action="append", default=[], metavar="NAME=GLOB",
                    help="a method's training runs (repeatable)")
     p.add_argument("--scenarios", required=True, help="comma-separated scenario names")
+    p.add_argument("--entry", action="append", default=[], metavar="NAME=FILE",
+                   help="a scenario NAME for --scenarios from a JSON curriculum entry "
+                        "({\"scenario\": preset, \"overrides\": {...}}; repeatable)")
     p.add_argument("--cases", type=int, default=CASES_PER_SCENARIO)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--n-boot", type=int, default=stats.N_BOOT)
@@ -259,9 +284,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(sys.argv[1:] if argv is None else argv)
     try:
         methods = dict(parse_method(m) for m in a.method)
+        entries = dict(parse_entry(e) for e in a.entry)
         scenarios = [s for s in a.scenarios.split(",") if s]
         for s in scenarios:
-            scenario_of(s)
+            scenario_of(s, entries)
         if a.cases < 1:
             raise ValueError(f"--cases must be >= 1, got {a.cases}")
     except ValueError as err:
@@ -269,7 +295,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    scores = evaluate(methods, scenarios, a.cases, a.workers)
+    scores = evaluate(methods, scenarios, a.cases, a.workers, entries)
     doc = summarise(scores, scenarios, a.cases, a.n_boot)
     write_cases(scores, methods, scenarios, a.cases, out / "cases.csv")
     (out / "learners.json").write_text(json.dumps(

@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from benchmarks import stats
-from benchmarks.learners import BASELINES, METRICS, main, parse_method, scenario_of, summarise
+from benchmarks.learners import (
+    BASELINES,
+    METRICS,
+    main,
+    parse_entry,
+    parse_method,
+    scenario_of,
+    summarise,
+)
 
 
 def test_parse_method(tmp_path) -> None:
@@ -25,6 +33,22 @@ def test_scenario_of_error() -> None:
     assert scenario_of("tight_circle").name  # a suite-only scenario
     with pytest.raises(ValueError, match="not a suite scenario or preset"):
         scenario_of("nowhere")
+
+
+def test_parse_entry(tmp_path) -> None:
+    f = tmp_path / "e.json"
+    f.write_text('{"scenario": "paper_auv", "overrides": {"conditions": {"current": '
+                 '{"type": "ConstantCurrent", "speed": 0.2, "direction": 1.5}}}}')
+    name, sc = parse_entry(f"auv_cur={f}")
+    assert name == "auv_cur" and sc.conditions.current.speed == 0.2
+    assert sc.vehicle == scenario_of("paper_auv").vehicle
+    assert scenario_of("auv_cur", {"auv_cur": sc}) is sc
+    with pytest.raises(ValueError, match="already a scenario name"):
+        parse_entry(f"paper={f}")
+    with pytest.raises(ValueError, match="not a readable JSON file"):
+        parse_entry(f"x={tmp_path / 'none.json'}")
+    with pytest.raises(ValueError, match="expects NAME=FILE"):
+        parse_entry(str(f))
 
 
 def test_cli_error_is_one_line(capsys) -> None:

@@ -91,6 +91,25 @@ def test_curriculum_reward_override() -> None:
         scenario_from_entry({"scenario": "paper", "overrides": {"reward": {"heading": -1.0}}})
 
 
+def test_curriculum_conditions_override() -> None:
+    from coordpf_env.conditions import ConstantCurrent, Sensing
+
+    sc = scenario_from_entry({"scenario": "paper_auv", "overrides": {"conditions": {
+        "current": {"type": "ConstantCurrent", "speed": 0.2, "direction": 1.5},
+        "sensing": {"position_std": 0.1, "position_bias": [0.5, 0.0]}}}})
+    assert sc.conditions.current == ConstantCurrent(0.2, 1.5)
+    assert sc.conditions.sensing == Sensing(position_std=0.1, position_bias=(0.5, 0.0))
+    assert sc.conditions.actuation is None and sc.conditions.link is None
+    assert sc.vehicle == scenario_from_entry("paper_auv").vehicle
+    for bad, match in [({"wind": {}}, r"unknown part\(s\) \['wind'\]"),
+                       ({"current": {"speed": 0.2}}, "current.type must be one of"),
+                       ({"current": {"type": "ConstantCurrent", "knots": 1}},
+                        "bad conditions.current fields"),
+                       ({"link": 3}, "conditions.link must be an object")]:
+        with pytest.raises(ValueError, match=match):
+            scenario_from_entry({"scenario": "paper", "overrides": {"conditions": bad}})
+
+
 def test_load_policy_names_and_errors(tmp_path) -> None:
     lyap = load_policy("lyapunov:gamma=0.1,k2=2", "fleet5")
     assert isinstance(lyap, LyapunovController)
