@@ -56,6 +56,7 @@ def test_rollout_through_terminations_carries_the_infos() -> None:
     faithfully (the reward terms sum to the reward, the terminal step's forfeit included)."""
     env = _wrap("line", corridor=3.5, max_cycles=200)
     env.set_seed(3)
+    torch.manual_seed(3)  # TorchRL's random actions come from torch's generator
     td = env.rollout(400, break_when_any_done=False)
     nxt = td["next"]
     assert td.batch_size == torch.Size([400])
