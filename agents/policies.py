@@ -117,6 +117,11 @@ class TrainedPolicy:
         num_timesteps: training steps behind the weights, when known.
         residual: for a residual run, its spec bound to the scenario's reference
             (:class:`agents.residual.Residual`): the action is then the composition.
+            With the integral feature the policy is recurrent: its state is the rows'
+            integrals (n, 3), zeroed where ``episode_start`` is True (SB3's convention,
+            as :func:`coordpf_env.episode.run_episodes` passes it), appended to the
+            observation the network reads, and advanced by
+            :func:`agents.residual.integrate` exactly as in training.
     """
 
     def __init__(self, model: Any, obs_normalizer: Any = None, source: str = "",
@@ -126,7 +131,11 @@ class TrainedPolicy:
         self.source = source
         self.num_timesteps = num_timesteps
         self.residual = residual
-        self.obs_dim = int(model.observation_space.shape[0])
+        #: columns the integral feature appends to the network's input (0: none)
+        self.n_integral = 0 if residual is None else residual.spec.n_integral
+        #: the raw observation width the policy reads (the network reads n_integral more)
+        self.net_dim = int(model.observation_space.shape[0])
+        self.obs_dim = self.net_dim - self.n_integral
         #: whether the policy was trained on the minimal observation (D = 4)
         self.minimal_obs = self.obs_dim == MINIMAL_DIM
 
@@ -148,24 +157,56 @@ class TrainedPolicy:
     def learned(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """The network's own actions (n, 2) in [-1, 1] (for a residual run: the correction)."""
+        """The network's own actions (n, 2) in [-1, 1] (for a residual run: the correction)
+        for the network's input (n, net_dim) (with the integral feature: the raw
+        observation and the integrals)."""
         obs = np.asarray(observation)
-        if obs.shape[-1] != self.obs_dim:
+        if obs.shape[-1] != self.net_dim:
             raise ValueError(f"trained policy {self.source!r} expects observations with last "
-                             f"dimension {self.obs_dim}, got shape {obs.shape}")
+                             f"dimension {self.net_dim}, got shape {obs.shape}")
         action, state = self.model.predict(self.normalise(obs), state=state,
                                            episode_start=episode_start,
                                            deterministic=deterministic)
         return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0), state
 
+    def _integral(self, batch: int, state: Any, episode_start: Any) -> np.ndarray:
+        """The rows' integrals from the recurrent state (None: zeros), episode starts zeroed."""
+        shape = (batch, self.n_integral)
+        if state is None:
+            integral = np.zeros(shape)
+        else:
+            integral = np.asarray(state, dtype=np.float64)
+            if integral.shape != shape or not np.isfinite(integral).all():
+                raise fail(f"trained policy {self.source!r} state", state,
+                           f"must be None or a finite array of shape {shape} (the integral "
+                           "feature of each observation row)")
+        if episode_start is not None:
+            start = np.asarray(episode_start)
+            if start.shape != (batch,) or start.dtype != np.bool_:
+                raise fail(f"trained policy {self.source!r} episode_start", episode_start,
+                           f"must be None or a bool array of shape ({batch},)")
+            integral = np.where(start[:, None], 0.0, integral)
+        return integral
+
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """Normalised actions (n, 2) in [-1, 1] for raw observations (n, D)."""
-        action, state = self.learned(observation, state, episode_start, deterministic)
-        if self.residual is not None:
-            action = self.residual.apply(np.asarray(observation), action)
-        return action, state
+        """Normalised actions (n, 2) in [-1, 1] for raw observations (n, D), and the
+        state (the integral feature's integrals, else the model's own state)."""
+        if self.residual is None:
+            return self.learned(observation, state, episode_start, deterministic)
+        obs = np.asarray(observation)
+        if self.n_integral == 0:
+            action, state = self.learned(obs, state, episode_start, deterministic)
+            return self.residual.apply(obs, action), state
+        if obs.ndim != 2 or obs.shape[-1] != self.obs_dim:
+            raise ValueError(f"trained policy {self.source!r} expects observations of shape "
+                             f"(n, {self.obs_dim}), got {obs.shape}")
+        integral = self._integral(obs.shape[0], state, episode_start)
+        net_obs = np.concatenate([obs, integral.astype(obs.dtype)], axis=-1)
+        action, _ = self.learned(net_obs, None, None, deterministic)
+        return (self.residual.apply(obs, action, integral),
+                self.residual.integrate(integral, obs))
 
 
 #: the older name (PPO was the only algorithm)

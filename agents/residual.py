@@ -27,6 +27,31 @@ the ParallelEnv is untouched). Evaluation and loading apply the same
 :func:`compose` in :class:`agents.policies.TrainedPolicy`; the spec is stored in
 every saved state (``state.json``'s ``residual``) and a residual state is only
 loaded together with its reference.
+
+Integral feature (``integral: true``; off by default). A memoryless correction
+``learned(obs)`` cannot hold a crab angle at zero error: under a cross current the
+closed loop rests where the correction that cancels the drift equals what the network
+outputs for the *resting* errors, so some error must remain (the reference's steady
+offset shrinks but does not vanish). With ``integral: true`` the network also sees,
+per vehicle, the running integrals
+
+    I_k = clip(I_{k-1} + dt * e_{k-1}, -L, L),  I_0 = 0,  e = (s_e, y_e, delta_s)
+
+(:func:`integrate`; forward Euler at the control period, like the ILOS integrator of
+:mod:`baselines.ilos`; reset at each episode start). A *pure* integrator, not a leaky
+one: its only rest point is e = 0 with I free to hold whatever value the needed
+correction takes, so the closed loop can reach zero error (a leak T would rest at
+e = I / T != 0, an offset again). The clip ``L = INTEGRAL_TIME * scale`` (the reward
+scale of the error: 20 m s) is the anti-windup bound on the initial transient's area.
+psi_e is not integrated: under a current it must rest at the crab angle, not zero.
+The gate then reads the integrals too (``z^2`` gains ``sum (I / L)^2``): otherwise it
+would close as the errors vanish and take the correction away exactly where it must
+hold the crab angle. At zero errors *and* zero integrals the gate is still quadratic,
+so in still water the reference's equilibrium and linearisation are untouched.
+The integrals are appended after the observation (the network's input is D + 3
+wide); :class:`agents.vec_env.ResidualVecEnv` computes them in training, and
+:class:`agents.policies.TrainedPolicy` carries them as its recurrent state (SB3's
+``state`` / ``episode_start``) through :func:`integrate`, the one home of the update.
 """
 
 from __future__ import annotations
@@ -62,6 +87,30 @@ GATE_MAX = 100.0
 #: observation errors the gate reads: entry -> the reward term whose scale divides it
 GATE_ERRORS = {"s_e": "along_track", "y_e": "cross_track", "psi_e": "heading",
                "delta_s": "coordination"}
+#: errors whose running integrals the integral feature holds: entry -> reward term
+INTEGRATED = {"s_e": "along_track", "y_e": "cross_track", "delta_s": "coordination"}
+#: time [s] setting the integrals' clip (INTEGRAL_TIME * the error's reward scale) and
+#: their scale in the gate
+INTEGRAL_TIME = 10.0
+
+
+def integral_bounds() -> np.ndarray:
+    """The clip L of each integral (:data:`INTEGRATED` order) [m s]."""
+    from coordpf_env.reward import SCALES
+
+    return np.array([INTEGRAL_TIME * SCALES[t] for t in INTEGRATED.values()])
+
+
+def integrate(integral: np.ndarray, observation: np.ndarray, names: tuple[str, ...],
+              dt: float) -> np.ndarray:
+    """One control period of the integral feature: ``clip(I + dt * e(obs), -L, L)``
+    (rows of raw observations laid out as ``names``; ``I`` (n, 3) in
+    :data:`INTEGRATED` order)."""
+    obs = np.asarray(observation, dtype=np.float64)
+    col = {n: i for i, n in enumerate(names)}
+    err = np.stack([obs[..., col[n]] for n in INTEGRATED], axis=-1)
+    bound = integral_bounds()
+    return np.clip(np.asarray(integral, dtype=np.float64) + dt * err, -bound, bound)
 
 
 def compose(reference: np.ndarray, learned: np.ndarray, scale: float,
@@ -75,31 +124,36 @@ def compose(reference: np.ndarray, learned: np.ndarray, scale: float,
     return np.clip(total, -1.0, 1.0).astype(np.float32)
 
 
-def gate_weight(observation: np.ndarray, names: tuple[str, ...], width: float) -> np.ndarray:
+def gate_weight(observation: np.ndarray, names: tuple[str, ...], width: float,
+                integral: np.ndarray | None = None) -> np.ndarray:
     """``z^2 / (z^2 + width^2)`` per row of raw observations laid out as ``names``, ``z``
-    the norm of (s_e, y_e, psi_e, delta_s, v - v_d), each over its reward scale."""
+    the norm of (s_e, y_e, psi_e, delta_s, v - v_d), each over its reward scale, and of
+    the integrals ``integral`` (n, 3) over their clip, when given."""
     from coordpf_env.reward import SCALES
 
     obs = np.asarray(observation, dtype=np.float64)
     col = {n: i for i, n in enumerate(names)}
     z2 = sum(np.square(obs[..., col[n]] / SCALES[term]) for n, term in GATE_ERRORS.items())
     z2 = z2 + np.square((obs[..., col["v"]] - obs[..., col["v_d"]]) / SCALES["speed"])
+    if integral is not None:
+        z2 = z2 + np.sum(np.square(np.asarray(integral) / integral_bounds()), axis=-1)
     return z2 / (z2 + width * width)
 
 
 @dataclass(frozen=True)
 class ResidualSpec:
-    """Which reference, how large a correction and its gate:
-    ``{"policy": "lyapunov", "scale": 0.3, "gate": null}``.
+    """Which reference, how large a correction, its gate and the integral feature:
+    ``{"policy": "lyapunov", "scale": 0.3, "gate": null, "integral": false}``.
 
     Raises:
-        ValueError: an unknown reference, a scale outside (0, 2] or a gate that is
-            neither null nor a number in (0, GATE_MAX].
+        ValueError: an unknown reference, a scale outside (0, 2], a gate that is
+            neither null nor a number in (0, GATE_MAX] or an integral that is not a bool.
     """
 
     policy: str
     scale: float = DEFAULT_SCALE
     gate: float | None = None
+    integral: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.policy, str) or self.policy not in REFERENCES:
@@ -118,6 +172,15 @@ class ResidualSpec:
                                  f"(0, {GATE_MAX:g}] (the gate's width in reward scales), "
                                  f"got {g!r}")
             object.__setattr__(self, "gate", float(g))
+        if not isinstance(self.integral, bool):
+            raise ValueError(f"residual.integral must be true or false (the running "
+                             f"integrals of s_e, y_e, delta_s as extra inputs), got "
+                             f"{self.integral!r}")
+
+    @property
+    def n_integral(self) -> int:
+        """How many columns the integral feature appends to the observation (0 when off)."""
+        return len(INTEGRATED) if self.integral else 0
 
     @classmethod
     def from_json(cls, doc: Any) -> ResidualSpec | None:
@@ -125,20 +188,25 @@ class ResidualSpec:
         if doc is None:
             return None
         if not isinstance(doc, Mapping) or "policy" not in doc \
-                or set(doc) - {"policy", "scale", "gate"}:
+                or set(doc) - {"policy", "scale", "gate", "integral"}:
             raise ValueError(f"residual must be null or an object with 'policy' (one of "
                              f"{sorted(REFERENCES)}, or null: off), optional 'scale' in "
-                             f"(0, {SCALE_MAX:g}] and optional 'gate' (null or a width in "
-                             f"(0, {GATE_MAX:g}]), got {doc!r}")
+                             f"(0, {SCALE_MAX:g}], optional 'gate' (null or a width in "
+                             f"(0, {GATE_MAX:g}]) and optional 'integral' (true/false), "
+                             f"got {doc!r}")
         if doc["policy"] is None:
             return None
-        return cls(doc["policy"], doc.get("scale", DEFAULT_SCALE), doc.get("gate"))
+        return cls(doc["policy"], doc.get("scale", DEFAULT_SCALE), doc.get("gate"),
+                   doc.get("integral", False))
 
     def to_json(self) -> dict[str, Any]:
-        """The spec as JSON (``gate`` only when set, so ungated specs read as before)."""
+        """The spec as JSON (``gate`` and ``integral`` only when set, so older specs read
+        as before)."""
         out: dict[str, Any] = {"policy": self.policy, "scale": self.scale}
         if self.gate is not None:
             out["gate"] = self.gate
+        if self.integral:
+            out["integral"] = True
         return out
 
     def reference(self, scenario: Scenario) -> Policy:
@@ -147,7 +215,8 @@ class ResidualSpec:
 
     def describe(self) -> str:
         gate = "" if self.gate is None else f", gated (width {self.gate:g})"
-        return f"residual on {self.policy}, scale {self.scale:g}{gate}"
+        integral = ", integral feature" if self.integral else ""
+        return f"residual on {self.policy}, scale {self.scale:g}{gate}{integral}"
 
 
 class Residual:
@@ -164,9 +233,15 @@ class Residual:
         self.reference = spec.reference(scenario)
         self.names = observation_names(scenario)
 
-    def apply(self, observation: np.ndarray, learned: np.ndarray) -> np.ndarray:
-        """The applied action for raw observations and the network's actions."""
+    def apply(self, observation: np.ndarray, learned: np.ndarray,
+              integral: np.ndarray | None = None) -> np.ndarray:
+        """The applied action for raw observations and the network's actions (and, with
+        the integral feature, the rows' integrals, which the gate reads)."""
         ref, _ = self.reference.predict(observation, deterministic=True)
-        gate = None if self.spec.gate is None else gate_weight(observation, self.names,
-                                                               self.spec.gate)
+        gate = None if self.spec.gate is None else gate_weight(
+            observation, self.names, self.spec.gate, integral if self.spec.integral else None)
         return compose(ref, learned, self.spec.scale, gate)
+
+    def integrate(self, integral: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        """The rows' integrals one control period later (:func:`integrate`)."""
+        return integrate(integral, observation, self.names, self.scenario.dt)

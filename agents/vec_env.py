@@ -51,7 +51,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from agents.residual import Residual, ResidualSpec
+from agents.residual import Residual, ResidualSpec, integral_bounds
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import ACTION_DIM, FleetTask, check_action
 from coordpf_env.validate import (
@@ -368,15 +368,28 @@ class ResidualVecEnv(VecEnvWrapper):
         if venv.minimal_obs:
             raise ValueError("residual training needs the full observation (the reference "
                              "reads v, kappa, v_d, ...); set minimal_obs to false")
-        super().__init__(venv)
+        space = venv.observation_space
+        if spec.integral:  # the integrals appended after the raw observation
+            bound = integral_bounds().astype(space.dtype)
+            space = spaces.Box(np.concatenate([space.low, -bound]),
+                               np.concatenate([space.high, bound]), dtype=space.dtype)
+        super().__init__(venv, observation_space=space)
         self.residual_spec = spec  # not 'spec': VecMonitor reads venv.spec (gym's EnvSpec)
         self.residuals = [(b.offset, b.stop, Residual(spec, b.scenario)) for b in venv.blocks]
-        self._obs: np.ndarray | None = None
+        self._obs: np.ndarray | None = None  # raw observations (what the reference reads)
+        #: each slot's integrals (integral feature; (num_envs, 0) when off)
+        self.integral = np.zeros((self.num_envs, spec.n_integral))
+
+    def _with_integral(self, obs: np.ndarray, integral: np.ndarray) -> np.ndarray:
+        if not self.residual_spec.integral:
+            return obs
+        return np.concatenate([obs, integral.astype(obs.dtype)], axis=-1)
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()
         self._obs = np.asarray(obs)
-        return obs
+        self.integral = np.zeros_like(self.integral)
+        return self._with_integral(self._obs, self.integral)
 
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
@@ -387,10 +400,22 @@ class ResidualVecEnv(VecEnvWrapper):
                              f"row per slot), got {learned.shape}")
         applied = np.empty_like(learned)
         for start, stop, residual in self.residuals:
-            applied[start:stop] = residual.apply(self._obs[start:stop], learned[start:stop])
+            applied[start:stop] = residual.apply(self._obs[start:stop], learned[start:stop],
+                                                 self.integral[start:stop])
+        if self.residual_spec.integral:  # over the period the action is held
+            for start, stop, residual in self.residuals:
+                self.integral[start:stop] = residual.integrate(self.integral[start:stop],
+                                                               self._obs[start:stop])
         self.venv.step_async(applied)
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rew, done, infos = self.venv.step_wait()
         self._obs = np.asarray(obs)  # a finished world's slots: the new episode's first obs
-        return obs, rew, done, infos
+        if self.residual_spec.integral:
+            for k in np.flatnonzero(done):
+                info = infos[k]
+                if "terminal_observation" in info:  # the ended episode's last integrals
+                    info["terminal_observation"] = self._with_integral(
+                        np.asarray(info["terminal_observation"]), self.integral[k])
+            self.integral[np.asarray(done, dtype=bool)] = 0.0  # a new episode starts
+        return self._with_integral(self._obs, self.integral), rew, done, infos
