@@ -35,14 +35,20 @@ outputs for the *resting* errors, so some error must remain (the reference's ste
 offset shrinks but does not vanish). With ``integral: true`` the network also sees,
 per vehicle, the running integrals
 
-    I_k = clip(I_{k-1} + dt * e_{k-1}, -L, L),  I_0 = 0,  e = (s_e, y_e, delta_s)
+    I_k = clip(I_{k-1} + dt * rho(e_{k-1}), -L, L),   I_0 = 0,   e = (s_e, y_e, delta_s)
+    rho(e) = e * b^2 / (e^2 + b^2)                    (b = INTEGRAL_BAND = 0.5 m)
 
 (:func:`integrate`; forward Euler at the control period, like the ILOS integrator of
-:mod:`baselines.ilos`; reset at each episode start). A *pure* integrator, not a leaky
-one: its only rest point is e = 0 with I free to hold whatever value the needed
-correction takes, so the closed loop can reach zero error (a leak T would rest at
-e = I / T != 0, an offset again). The clip ``L = INTEGRAL_TIME * scale`` (the reward
-scale of the error: 20 m s) is the anti-windup bound on the initial transient's area.
+:mod:`baselines.ilos`, whose rate has the same ``e / (e^2 + Delta^2)`` form; reset at
+each episode start). A *pure* integrator, not a leaky one: its only rest point is
+e = 0 with I free to hold whatever value the needed correction takes, so the closed
+loop can reach zero error (a leak T would rest at e = I / T != 0, an offset again).
+Its rate is ``e`` for small errors and at most b / 2 for large ones: without that, the
+initial transient's area (metres for seconds) winds the integral up to its clip and a
+steady offset of 0.1-0.2 m would take minutes to unwind it, so the integral would
+describe the start, not the steady state (measured: a plain clipped integral, the
+first version, made the last half worse). The clip ``L = INTEGRAL_TIME * b`` = 5 m s is
+the remaining anti-windup bound and the integral's scale in the gate.
 psi_e is not integrated: under a current it must rest at the crab angle, not zero.
 The gate then reads the integrals too (``z^2`` gains ``sum (I / L)^2``): otherwise it
 would close as the errors vanish and take the correction away exactly where it must
@@ -89,28 +95,29 @@ GATE_ERRORS = {"s_e": "along_track", "y_e": "cross_track", "psi_e": "heading",
                "delta_s": "coordination"}
 #: errors whose running integrals the integral feature holds: entry -> reward term
 INTEGRATED = {"s_e": "along_track", "y_e": "cross_track", "delta_s": "coordination"}
-#: time [s] setting the integrals' clip (INTEGRAL_TIME * the error's reward scale) and
-#: their scale in the gate
+#: error [m] above which the integrals' rate saturates (at INTEGRAL_BAND / 2 m/s)
+INTEGRAL_BAND = 0.5
+#: time [s]: the integrals' clip is INTEGRAL_TIME * INTEGRAL_BAND, also their gate scale
 INTEGRAL_TIME = 10.0
 
 
 def integral_bounds() -> np.ndarray:
     """The clip L of each integral (:data:`INTEGRATED` order) [m s]."""
-    from coordpf_env.reward import SCALES
-
-    return np.array([INTEGRAL_TIME * SCALES[t] for t in INTEGRATED.values()])
+    return np.full(len(INTEGRATED), INTEGRAL_TIME * INTEGRAL_BAND)
 
 
 def integrate(integral: np.ndarray, observation: np.ndarray, names: tuple[str, ...],
               dt: float) -> np.ndarray:
-    """One control period of the integral feature: ``clip(I + dt * e(obs), -L, L)``
-    (rows of raw observations laid out as ``names``; ``I`` (n, 3) in
-    :data:`INTEGRATED` order)."""
+    """One control period of the integral feature: ``clip(I + dt * rho(e(obs)), -L, L)``,
+    ``rho(e) = e b^2 / (e^2 + b^2)`` (rows of raw observations laid out as ``names``;
+    ``I`` (n, 3) in :data:`INTEGRATED` order)."""
     obs = np.asarray(observation, dtype=np.float64)
     col = {n: i for i, n in enumerate(names)}
     err = np.stack([obs[..., col[n]] for n in INTEGRATED], axis=-1)
+    b2 = INTEGRAL_BAND * INTEGRAL_BAND
+    rate = err * b2 / (err * err + b2)
     bound = integral_bounds()
-    return np.clip(np.asarray(integral, dtype=np.float64) + dt * err, -bound, bound)
+    return np.clip(np.asarray(integral, dtype=np.float64) + dt * rate, -bound, bound)
 
 
 def compose(reference: np.ndarray, learned: np.ndarray, scale: float,

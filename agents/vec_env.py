@@ -370,9 +370,10 @@ class ResidualVecEnv(VecEnvWrapper):
                              "reads v, kappa, v_d, ...); set minimal_obs to false")
         space = venv.observation_space
         if spec.integral:  # the integrals appended after the raw observation
-            bound = integral_bounds().astype(space.dtype)
+            assert isinstance(space, spaces.Box)
+            bound = integral_bounds().astype(np.float32)
             space = spaces.Box(np.concatenate([space.low, -bound]),
-                               np.concatenate([space.high, bound]), dtype=space.dtype)
+                               np.concatenate([space.high, bound]), dtype=np.float32)
         super().__init__(venv, observation_space=space)
         self.residual_spec = spec  # not 'spec': VecMonitor reads venv.spec (gym's EnvSpec)
         self.residuals = [(b.offset, b.stop, Residual(spec, b.scenario)) for b in venv.blocks]

@@ -22,7 +22,7 @@ from coordpf_env.scenario import get_scenario  # noqa: E402
 
 # written out here, not imported: s_e, y_e, psi_e, delta_s, v, ..., v_d at columns 0-4, 8
 S_E, Y_E, PSI_E, DELTA_S, V, V_D = 0, 1, 2, 3, 4, 8
-CLIP = 20.0  # 10 s times the reward scale 2 m of s_e, y_e and delta_s
+CLIP = 5.0  # 10 s times the 0.5 m band of the integrals' rate
 
 
 def reference_action(obs: np.ndarray, scenario) -> np.ndarray:
@@ -75,7 +75,8 @@ def test_integral_feature_through_auto_resets_against_sums_by_hand() -> None:
         want = np.clip(reference_action(raw, sc) + 0.4 * g[:, None] * learned, -1, 1)
         obs, _, done, infos = env.step(learned)
         np.testing.assert_allclose(inner.applied[-1], want, atol=1e-5)
-        mine = np.clip(mine + sc.dt * raw[:, [S_E, Y_E, DELTA_S]], -CLIP, CLIP)
+        e = raw[:, [S_E, Y_E, DELTA_S]]
+        mine = np.clip(mine + sc.dt * e * 0.25 / (e ** 2 + 0.25), -CLIP, CLIP)
         for k in np.flatnonzero(done):  # the ended episode's integrals, then afresh
             term = infos[k]["terminal_observation"]
             assert term.shape == (d + 3,)
@@ -93,8 +94,11 @@ def test_integral_is_clipped_and_holds_the_gate_open_at_zero_error() -> None:
 
     res = Residual(ResidualSpec("lyapunov", 0.3, gate=0.3, integral=True), sc)
     obs = np.zeros((2, len(names)))
-    obs[:, Y_E] = [3.0, -500.0]
-    np.testing.assert_allclose(res.integrate(np.array([[0, 19.9, 0], [0, -19.9, 0]]), obs),
+    obs[:, Y_E] = [0.1, -0.5]  # dt * rates 0.1 * 0.25 / 0.26, -0.5 * 0.25 / 0.5
+    np.testing.assert_allclose(res.integrate(np.zeros((2, 3)), obs),
+                               [[0, 0.01 / 1.04, 0], [0, -0.025, 0]])
+    obs[:, Y_E] = [0.5, -0.5]
+    np.testing.assert_allclose(res.integrate(np.array([[0, 4.99, 0], [0, -4.99, 0]]), obs),
                                [[0, CLIP, 0], [0, -CLIP, 0]])
     # zero errors, an integral at its clip: the gate stays 1 / (1 + 0.09) open
     zero = np.zeros((1, len(names)))

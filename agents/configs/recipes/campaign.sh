@@ -6,6 +6,7 @@
 #   bash agents/configs/recipes/campaign.sh current      # residual PPO on paper_current, seeds 0-2
 #   bash agents/configs/recipes/campaign.sh conditions   # residual PPO on current + noisy + lag, seeds 0-2
 #   bash agents/configs/recipes/campaign.sh link         # residual PPO on paper_harsh + paper_lossy, seeds 0-2
+#   bash agents/configs/recipes/campaign.sh integral     # residual PPO + residual.integral, paper_auv under a current and paper_current
 #
 # JOBS (default 2) trainings run at a time; SEEDS (default "0 1 2") picks the seeds; OUT
 # (default runs) is the parent folder of the run folders (existing run folders are refused,
@@ -54,8 +55,16 @@ case "${1:-}" in
             run ppo --scenario paper_current --timesteps 1000000 --seed "$s" \
                 --config $R/v1_residual_current.json "${COMMON[@]}" --out "$OUT/cur_s$s"
         done ;;
+    integral)
+        INT=(--set residual.integral=true --set eval.select_by=formation_rms_last_half)
+        for s in $SEEDS; do
+            run ppo --scenario paper_auv --timesteps 2000000 --seed "$s" \
+                --config $R/v1_residual_auv_current.json "${COMMON[@]}" "${INT[@]}" --out "$OUT/auvint2_s$s"
+            run ppo --scenario paper_current --timesteps 2000000 --seed "$s" \
+                --config $R/v1_residual_current.json "${COMMON[@]}" "${INT[@]}" --out "$OUT/curint2_s$s"
+        done ;;
     *)
-        echo "usage: bash $0 nominal|current|conditions|link   (env: JOBS, SEEDS, OUT)" >&2
+        echo "usage: bash $0 nominal|current|conditions|link|integral   (env: JOBS, SEEDS, OUT)" >&2
         exit 2 ;;
 esac
 wait
