@@ -85,16 +85,7 @@ from coordpf_env.commandline import (
     require,
     run_command,
 )
-from coordpf_env.conditions import (
-    Actuation,
-    Conditions,
-    ConstantCurrent,
-    GaussMarkovCurrent,
-    Link,
-    Sensing,
-    ShearCurrent,
-    VortexCurrent,
-)
+from coordpf_env.conditions import conditions_from_dict
 from coordpf_env.scenario import (
     SCENARIOS,
     FixedStart,
@@ -241,49 +232,13 @@ def training_entries(cfg: Mapping[str, Any]) -> list[Any]:
 
 
 #: current models a curriculum entry may name (S8a)
-CURRENTS = {c.__name__: c for c in (ConstantCurrent, GaussMarkovCurrent, ShearCurrent,
-                                     VortexCurrent)}
-
-
-def _build(cls: Any, fields: Mapping[str, Any], where: str) -> Any:
-    tupled = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
-    try:
-        return cls(**tupled)
-    except TypeError as err:
-        raise ValueError(f"bad {where} fields {sorted(fields)} for {cls.__name__}: {err}") from err
-
-
-def conditions_from_json(doc: Mapping[str, Any]) -> Conditions:
-    """S8 conditions from ``{"current": {"type": "ConstantCurrent", "speed": 0.2,
-    "direction": 1.5708}, "sensing": {...}, "actuation": {...}, "link": {...}}`` (each part
-    optional; ``current.type`` one of :data:`CURRENTS`, the others their class's fields)."""
-    parts = {"sensing": Sensing, "actuation": Actuation, "link": Link}
-    unknown = sorted(set(doc) - {"current", *parts})
-    if unknown:
-        raise ValueError(f"conditions: unknown part(s) {unknown}; allowed: "
-                         f"{['current', *parts]}")
-    out: dict[str, Any] = {}
-    for name, part in doc.items():
-        if not isinstance(part, Mapping):
-            raise ValueError(f"conditions.{name} must be an object, got {part!r}")
-        fields = dict(part)
-        if name == "current":
-            kind = fields.pop("type", None)
-            if kind not in CURRENTS:
-                raise ValueError(f"conditions.current.type must be one of {sorted(CURRENTS)}, "
-                                 f"got {kind!r}")
-            out[name] = _build(CURRENTS[kind], fields, "conditions.current")
-        else:
-            out[name] = _build(parts[name], fields, f"conditions.{name}")
-    return Conditions(**out)
-
-
 def scenario_from_entry(entry: Any) -> Scenario:
     """A scenario from a preset name or ``{"scenario": name, "overrides": {...}}``.
 
     Overrides are Scenario fields; ``start`` may be a dict with ``"type"`` equal to
     ``"RandomStart"`` or ``"FixedStart"`` plus that class's fields (lists for pairs);
-    ``conditions`` a dict for :func:`conditions_from_json`; ``reward`` a dict of
+    ``conditions`` a dict for :func:`~coordpf_env.conditions.conditions_from_dict`;
+    ``reward`` a dict of
     :class:`~coordpf_env.scenario.RewardWeights` fields (the others keep their defaults),
     e.g. ``{"heading": 0}`` to train without the heading term under a current, where the
     right heading is a crab angle, not zero (S8a).
@@ -309,7 +264,7 @@ def scenario_from_entry(entry: Any) -> Scenario:
         except TypeError as err:
             raise ValueError(f"bad start fields for {kind}: {err}") from err
     if isinstance(overrides.get("conditions"), Mapping):
-        overrides["conditions"] = conditions_from_json(overrides["conditions"])
+        overrides["conditions"] = conditions_from_dict(overrides["conditions"])
     reward = overrides.get("reward")
     if isinstance(reward, Mapping):
         try:

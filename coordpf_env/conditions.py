@@ -35,7 +35,9 @@ stepped beside it or in which order.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -302,6 +304,10 @@ class Link:
 
 
 _CURRENTS = (ConstantCurrent, GaussMarkovCurrent, ShearCurrent, VortexCurrent)
+#: current models by class name (the ``type`` of a current in a JSON description)
+CURRENTS: dict[str, type[Current]] = {c.__name__: c for c in _CURRENTS}
+#: the other parts of :class:`Conditions` and their classes
+PARTS: dict[str, type] = {"sensing": Sensing, "actuation": Actuation, "link": Link}
 
 
 @dataclass(frozen=True)
@@ -324,3 +330,42 @@ class Conditions:
                  and (self.current.speed_std > 0 or self.current.direction_std > 0))
                 or (self.sensing is not None and self.sensing.active)
                 or (self.link is not None and self.link.loss > 0.0))
+
+
+def conditions_from_dict(doc: Mapping[str, Any]) -> Conditions:
+    """Conditions from their JSON description, the inverse of what
+    :func:`coordpf_env.scenario.scenario_dict` writes: ``{"current": {"type":
+    "ConstantCurrent", "speed": 0.2, "direction": 1.5708}, "sensing": {...}, "actuation":
+    {...}, "link": {...}}``, each part optional (or null); ``current.type`` one of
+    :data:`CURRENTS`; another part may carry ``type`` too (its class name); lists stand
+    for tuples. Bad input raises ``ValueError`` naming the part and the field."""
+    if not isinstance(doc, Mapping):
+        raise ValueError(f"conditions must be an object, got {doc!r}")
+    unknown = sorted(set(doc) - {"current", *PARTS})
+    if unknown:
+        raise ValueError(f"conditions: unknown part(s) {unknown}; allowed: "
+                         f"{['current', *PARTS]}")
+    out: dict[str, Any] = {}
+    for name, part in doc.items():
+        if part is None:
+            continue
+        if not isinstance(part, Mapping):
+            raise ValueError(f"conditions.{name} must be an object, got {part!r}")
+        fields = dict(part)
+        kind = fields.pop("type", None)
+        if name == "current":
+            if kind not in CURRENTS:
+                raise ValueError(f"conditions.current.type must be one of {sorted(CURRENTS)}, "
+                                 f"got {kind!r}")
+            cls: type = CURRENTS[kind]
+        else:
+            cls = PARTS[name]
+            if kind is not None and kind != cls.__name__:
+                raise ValueError(f"conditions.{name}.type must be {cls.__name__!r}, got {kind!r}")
+        tupled = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
+        try:
+            out[name] = cls(**tupled)
+        except TypeError as err:
+            raise ValueError(f"bad conditions.{name} fields {sorted(fields)} for "
+                             f"{cls.__name__}: {err}") from err
+    return Conditions(**out)

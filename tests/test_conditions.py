@@ -363,3 +363,30 @@ def test_observation_layout_adds_the_age_of_information() -> None:
 def test_bad_conditions_raise_clear_errors(make, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         make()
+
+
+@pytest.mark.parametrize("name", ["paper_current", "paper_harsh", "paper_lossy"])
+def test_conditions_round_trip_through_their_json_description(name: str) -> None:
+    """conditions_from_dict reads back what scenario_dict writes (and json can carry)."""
+    import json
+
+    from coordpf_env.conditions import conditions_from_dict
+    from coordpf_env.scenario import scenario_dict
+
+    sc = SCENARIOS[name]
+    doc = json.loads(json.dumps(scenario_dict(sc)["conditions"]))
+    assert conditions_from_dict(doc) == sc.conditions
+
+
+@pytest.mark.parametrize("doc,match", [
+    ({"current": {"type": "Tide", "speed": 0.1}}, r"conditions.current.type must be one of"),
+    ({"wind": {}}, r"unknown part\(s\) \['wind'\]"),
+    ({"link": {"type": "Sensing"}}, r"conditions.link.type must be 'Link'"),
+    ({"sensing": {"noise": 1.0}}, r"bad conditions.sensing fields \['noise'\]"),
+    ({"link": {"loss": 2.0}}, r"Link.loss = 2.0"),
+])
+def test_bad_condition_descriptions_raise_clear_errors(doc, match: str) -> None:
+    from coordpf_env.conditions import conditions_from_dict
+
+    with pytest.raises(ValueError, match=match):
+        conditions_from_dict(doc)
