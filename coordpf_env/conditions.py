@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from coordpf_env import validate as V
+from coordpf_env.jit import equation
 from coordpf_env.paths import FloatArray
 from coordpf_env.validate import Instance, Number, Optional, Vector, spec, validate_fields
 
@@ -92,12 +93,52 @@ _S_SENSE, _S_CURRENT, _S_CURRENT0, _S_LINK = 1, 2, 3, 4
 
 
 # --------------------------------------------------------------------------- S8a currents
+# The fields as functions of numbers or arrays: the one home of each field's equation,
+# called by the classes' ``velocity`` and compiled into the fused step.
+UNIFORM, SHEAR, VORTEX = 1, 2, 3  # field kinds of the compiled step (0: no current)
+
+
+@equation
+def uniform_velocity(speed: FloatArray, direction: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """A uniform flow of ``speed`` towards ``direction``: (w_x, w_y)."""
+    return speed * np.cos(direction), speed * np.sin(direction)
+
+
+@equation
+def shear_velocity(x: FloatArray, y: FloatArray, speed: float, c: float, s: float,
+                   gradient: float, ox: float, oy: float, cap: float
+                   ) -> tuple[FloatArray, FloatArray]:
+    """:class:`ShearCurrent` at (x, y): flow direction (c, s) = (cos, sin) of its angle."""
+    n = -(x - ox) * s + (y - oy) * c
+    u = np.minimum(np.maximum(speed + gradient * n, -cap), cap)
+    return u * c, u * s
+
+
+@equation
+def vortex_velocity(x: FloatArray, y: FloatArray, scale: float, a: float, rc: float,
+                    cx: float, cy: float, sign: float) -> tuple[FloatArray, FloatArray]:
+    """:class:`VortexCurrent` at (x, y); ``scale`` = peak (1 + 1/(2a)) rc, ``sign`` +1 for
+    counter-clockwise."""
+    dx, dy = x - cx, y - cy
+    r2 = dx * dx + dy * dy
+    near = r2 > 1e-12 * rc * rc
+    safe = np.where(near, r2, 1.0)
+    # u(r) / r, finite at r = 0 (the limit is scale * a / rc^2)
+    per_r = np.where(near, scale * -np.expm1(-a * safe / (rc * rc)) / safe,
+                     scale * a / (rc * rc))
+    return -sign * per_r * dy, sign * per_r * dx
+
+
 class Current:
     """A water velocity field w(x, y, t) in {I} [m/s] (S8a)."""
 
     def max_speed(self) -> float:
         """An upper bound of |w| [m/s] (for the observation and position bounds)."""
         raise NotImplementedError  # pragma: no cover - abstract
+
+    def kernel_params(self) -> tuple[int, list[float]]:
+        """(field kind, parameters) of the compiled step's field evaluation."""
+        return UNIFORM, []
 
     def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
                  direction: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -120,7 +161,7 @@ class ConstantCurrent(Current):
 
     def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
                  direction: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return speed * np.cos(direction), speed * np.sin(direction)
+        return uniform_velocity(speed, direction)
 
 
 @dataclass(frozen=True)
@@ -149,7 +190,7 @@ class GaussMarkovCurrent(Current):
 
     def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
                  direction: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return speed * np.cos(direction), speed * np.sin(direction)
+        return uniform_velocity(speed, direction)
 
 
 @dataclass(frozen=True)
@@ -174,12 +215,13 @@ class ShearCurrent(Current):
     def max_speed(self) -> float:
         return self.max_flow
 
+    def kernel_params(self) -> tuple[int, list[float]]:
+        return SHEAR, [self.speed, math.cos(self.direction), math.sin(self.direction),
+                       self.gradient, self.origin[0], self.origin[1], self.max_flow]
+
     def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
                  direction: FloatArray) -> tuple[FloatArray, FloatArray]:
-        c, s = math.cos(self.direction), math.sin(self.direction)
-        n = -(x - self.origin[0]) * s + (y - self.origin[1]) * c
-        u = np.clip(self.speed + self.gradient * n, -self.max_flow, self.max_flow)
-        return u * c, u * s
+        return shear_velocity(x, y, *self.kernel_params()[1])
 
 
 @dataclass(frozen=True)
@@ -204,18 +246,15 @@ class VortexCurrent(Current):
     def max_speed(self) -> float:
         return self.peak_speed
 
+    def kernel_params(self) -> tuple[int, list[float]]:
+        a, rc = self.ALPHA, self.core_radius
+        scale = self.peak_speed * (1.0 + 1.0 / (2.0 * a)) * rc
+        return VORTEX, [scale, a, rc, self.center[0], self.center[1],
+                        -1.0 if self.clockwise else 1.0]
+
     def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
                  direction: FloatArray) -> tuple[FloatArray, FloatArray]:
-        a, rc = self.ALPHA, self.core_radius
-        dx, dy = x - self.center[0], y - self.center[1]
-        r2 = dx * dx + dy * dy
-        scale = self.peak_speed * (1.0 + 1.0 / (2.0 * a)) * rc
-        # u(r) / r, finite at r = 0 (the limit is scale * a / rc^2)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            per_r = np.where(r2 > 1e-12 * rc * rc, scale * -np.expm1(-a * r2 / (rc * rc)) / r2,
-                             scale * a / (rc * rc))
-        sign = -1.0 if self.clockwise else 1.0
-        return -sign * per_r * dy, sign * per_r * dx
+        return vortex_velocity(x, y, *self.kernel_params()[1])
 
 
 # --------------------------------------------------------------------------- S8b, S8c, S8d

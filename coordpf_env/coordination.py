@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from coordpf_env.jit import equation
 from coordpf_env.paths import FloatArray
 
 TWO_OVER_PI = 2.0 / np.pi
@@ -22,10 +23,16 @@ def coordination_error(s_desired: ArrayLike, s_own: ArrayLike,
     ds = np.subtract(s_desired, s_own)
     if lap_length is None:
         return ds
-    lap = np.asarray(lap_length, dtype=np.float64)
+    return wrap_lap(ds, np.asarray(lap_length, dtype=np.float64))
+
+
+@equation
+def wrap_lap(ds: FloatArray, lap: FloatArray) -> FloatArray:
+    """An along-path distance wrapped to (-lap/2, lap/2] (scalars or arrays)."""
     return ds - lap * np.ceil(ds / lap - 0.5)
 
 
+@equation
 def desired_speed(stretch_at_leader: ArrayLike, v1_d: ArrayLike, k_v: float, delta_s: ArrayLike,
                   follower: ArrayLike) -> FloatArray:
     """S4 / eq. (16): v_i^d = (1 - d_i kappa(sigma_1+b_i)) v_1^d + (2/pi) k_v atan(Delta s_i).
@@ -36,6 +43,7 @@ def desired_speed(stretch_at_leader: ArrayLike, v1_d: ArrayLike, k_v: float, del
             + np.where(follower, TWO_OVER_PI * k_v * np.arctan(delta_s), 0.0))
 
 
+@equation
 def desired_speed_rate(d: ArrayLike, dkappa_at_leader: ArrayLike, stretch_at_leader: ArrayLike,
                        v1_d: ArrayLike, v1_d_dot: ArrayLike, k_v: float, delta_s: ArrayLike,
                        s_dot: ArrayLike, follower: ArrayLike) -> FloatArray:

@@ -21,26 +21,26 @@ PettingZoo env, the Gymnasium adapters and the SB3 vector env are views of this.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 
-from coordpf_env.coordination import coordination_error, desired_speed, desired_speed_rate
-from coordpf_env.frenet import frenet_errors, target_speed
+from coordpf_env import step_kernel as SK
 from coordpf_env.observation import MINIMAL_NAMES, OBS_NAMES, Obs, observation_extras, pack
-from coordpf_env.offset import OffsetPath, OffsetSample, min_stretch, offset_point, offset_sample
+from coordpf_env.offset import OffsetPath, min_stretch, offset_sample
 from coordpf_env.paths import FloatArray
 from coordpf_env.realised import Aux, Measurement, RealisedConditions
+from coordpf_env.reward import SCALES, TERMS, max_penalty
 from coordpf_env.scenario import FixedStart, RandomStart, Scenario
 from coordpf_env.validate import WORLDS_MAX, Integer, check
-from coordpf_env.vehicles import AUV3DOF, DynamicUnicycle, Kinematic
+from coordpf_env.vehicles import AUV3DOF, Kinematic
 
 X, Y, PSI, V, SIGMA = range(5)  # rows of FleetState.q
 R, SWAY = 5, 6  # rows the dynamic models add (S9): yaw rate (both), sway speed (AUV)
-_ROW = {"r": R, "sway": SWAY}
+#: quantity row (step_kernel) of every observation field, in Obs order
+QUANTITY_ROW = {name: k for k, name in enumerate(Obs._fields)}
 #: Observation bound on |delta_s| for open paths [m] (closed paths: half a lap).
 DELTA_S_BOUND_OPEN = 100.0
 
@@ -99,6 +99,17 @@ class Frame(NamedTuple):
     slot_x: FloatArray  # formation slot p(sigma_1 + b_i) + d_i n(sigma_1 + b_i)
     slot_y: FloatArray
     measured: Obs  # what the agent observes (S8b/S8d); ``obs`` itself without conditions
+    formation_error: FloatArray  # S7 geometric formation error (W, N) [m]
+
+
+class Evaluation(NamedTuple):
+    """A frame with the reward and the observation of the step that led to it."""
+
+    frame: Frame
+    obs: np.ndarray  # (W, N, D) float32, the clipped measured quantities
+    terms: FloatArray  # (7, W, N) the reward's terms, in coordpf_env.reward.TERMS order
+    reward: FloatArray  # (W, N)
+    terminated: np.ndarray  # (W,) bool
 
 
 class FleetCore:
@@ -150,6 +161,36 @@ class FleetCore:
         self.obs_high: FloatArray = high.astype(np.float32).astype(np.float64)
         self._fixed_sigma = (self._project_fixed_start(scenario.start)
                              if isinstance(scenario.start, FixedStart) else None)
+        self.kernel = self._kernel_constants()
+        # (quantity rows, low, high) of the full (False) and the minimal (True) layout
+        rows = np.array([QUANTITY_ROW[n] for n in self.obs_names], dtype=np.int64)
+        mi = self.minimal_index
+        self._layouts = {False: (rows, self.obs_low.copy(), self.obs_high.copy()),
+                         True: (rows[mi].copy(), self.obs_low[mi].copy(), self.obs_high[mi].copy())}
+        self._no_meas = np.zeros((5, 1, 1))
+        self._no_drift = np.zeros((1, 2))
+        self._no_link = np.zeros((1, 1))
+
+    def _kernel_constants(self) -> SK.Fleet:
+        """The constants the compiled step reads (:class:`coordpf_env.step_kernel.Fleet`)."""
+        sc = self.scenario
+        model = (SK.KINEMATIC if self.kinematic else SK.AUV if isinstance(self.vehicle, AUV3DOF)
+                 else SK.UNICYCLE)
+        params = [0.0] if self.kinematic else self.vehicle.kernel_params()
+        current = sc.conditions.current if sc.conditions is not None else None
+        kind, cp = current.kernel_params() if current is not None else (0, [])
+        weights = [float(getattr(sc.reward, t)) for t in TERMS[:6]]
+        return SK.Fleet(
+            model=model, mp=np.array(params, dtype=np.float64), h=sc.dt / sc.substeps,
+            substeps=int(sc.substeps), k1=float(sc.k1), k_v=float(sc.k_v),
+            v_max=float(self.v_max), theta0=float(self.theta0), corridor=float(sc.corridor),
+            max_steps=int(sc.max_steps), d=self.d.copy(), b=self.b.copy(),
+            follower=self.follower.copy(),
+            lap=(self.lap.astype(np.float64) if self.lap is not None else np.zeros(self.n)),
+            closed=self.lap is not None, weights=np.array(weights),
+            scales=np.array([SCALES[t] for t in TERMS[:5]]),
+            max_penalty=max_penalty(sc.reward), current=int(kind),
+            cp=np.array(cp if cp else [0.0], dtype=np.float64))
 
     def _speed_bounds(self) -> None:
         """The speed bounds every box is derived from (S1; S9: the model's
@@ -230,47 +271,36 @@ class FleetCore:
 
     # ------------------------------------------------------------------ dynamics
     def derivative(self, q: FloatArray, accel: FloatArray, yaw_rate: FloatArray,
-                   out: FloatArray | None = None,
-                   heading_trig: tuple[FloatArray, FloatArray] | None = None,
-                   sensed: Measurement | None = None,
-                   current: Callable[[FloatArray, FloatArray],
-                                     tuple[FloatArray, FloatArray]] | None = None) -> FloatArray:
-        """The vector field dq/dt at state rows ``q`` (5, W, N) under a held command.
+                   aux: Aux | None = None, sensed: Measurement | None = None) -> FloatArray:
+        """The vector field dq/dt (rows, W, N) at state rows ``q`` under held commands (S1:
+        acceleration and yaw rate; S9: force and torque), as each RK4 stage of
+        :meth:`step` evaluates it (the compiled :func:`coordpf_env.step_kernel.derivative`).
 
-        ``heading_trig`` optionally supplies (cos psi, sin psi) of ``q`` when the caller
-        already has them (the RK4 step does). ``sensed``: the measurement errors held
-        over the step (S8b: the on-board rabbit integrates the measured errors);
-        ``current``: the water velocity at positions (S8a), added to the ground velocity.
+        ``aux``: the conditions' state, for the current (S8a); ``sensed``: measurement
+        errors held over the step (S8b: the on-board rabbit integrates measured errors).
         """
-        x, y, psi, v, sigma = q
-        p = self.path.pose(sigma)
-        px, py = offset_point(p.x, p.y, p.cos_theta, p.sin_theta, self.d)
-        cpsi, spsi = heading_trig if heading_trig is not None else (np.cos(psi), np.sin(psi))
-        if sensed is None:
-            s_e, _, cos_pe, _ = frenet_errors(x, y, cpsi, spsi, px, py, p.cos_theta,
-                                              p.sin_theta)
-            v_meas = v
-        else:
-            s_e, _, cos_pe, _ = frenet_errors(x + sensed.x, y + sensed.y,
-                                              *sensed.heading(cpsi, spsi), px, py,
-                                              p.cos_theta, p.sin_theta)
-            v_meas = v + sensed.v
-        if out is None:
-            out = np.empty_like(q)
-        np.multiply(v, cpsi, out=out[X])
-        np.multiply(v, spsi, out=out[Y])
-        if current is not None:
-            wx, wy = current(x, y)
-            out[X] += wx
-            out[Y] += wy
-        out[PSI] = yaw_rate
-        blocked = ((v <= 0.0) & (accel < 0.0)) | ((v >= self.v_max) & (accel > 0.0))
-        np.copyto(out[V], accel)
-        out[V][blocked] = 0.0
-        # S2 target law, mapped to the baseline parameter: sigma' = s_dot / (1 - d kappa)
-        np.divide(target_speed(s_e, v_meas, cos_pe, self.scenario.k1), 1.0 - self.d * p.kappa,
-                  out=out[SIGMA])
+        qq = np.ascontiguousarray(q, dtype=np.float64)
+        a, r = self._commands(qq.shape[1:], accel, yaw_rate)
+        out = np.empty_like(qq)
+        drift = (self.realised.drift(aux, qq.shape[1])
+                 if self.realised is not None and self.realised.current_field is not None
+                 and aux is not None else self._no_drift)
+        kernel = self.kernel if drift is not self._no_drift else self.kernel._replace(current=0)
+        SK.derivative(kernel, self.path.kernel, qq, a, r, sensed is not None,
+                      self._measurement(sensed), drift, out)
         return out
+
+    def _commands(self, shape: tuple[int, ...], c0: FloatArray, c1: FloatArray
+                  ) -> tuple[FloatArray, FloatArray]:
+        """Commands as contiguous float64 arrays of the batch ``shape``."""
+        return (np.ascontiguousarray(np.broadcast_to(c0, shape), dtype=np.float64),
+                np.ascontiguousarray(np.broadcast_to(c1, shape), dtype=np.float64))
+
+    def _measurement(self, m: Measurement | None) -> FloatArray:
+        """The kernels' (5, W, N) measurement errors: x, y, cos e_psi, sin e_psi, v."""
+        if m is None:
+            return self._no_meas
+        return np.stack([m.x, m.y, m.cos_psi, m.sin_psi, m.v])
 
     def clip_command(self, accel: FloatArray, yaw_rate: FloatArray
                      ) -> tuple[FloatArray, FloatArray]:
@@ -284,141 +314,52 @@ class FleetCore:
         ``aux["applied"]`` then holds the applied normalised command), the integration
         sees the current and the held measurement (S8a, S8b), and the conditions
         advance to the new boundary (S8a, S8d). For a dynamic model (S9) ``accel``,
-        ``yaw_rate`` are its force and torque.
+        ``yaw_rate`` are its force and torque. The vehicle-steps run in the compiled
+        :func:`coordpf_env.step_kernel.integrate`.
         """
-        if not self.kinematic:
-            return self._step_dynamic(state, accel, yaw_rate)
-        a, r = self.clip_command(accel, yaw_rate)
-        a = np.broadcast_to(a, state.q.shape[1:])
-        r = np.broadcast_to(r, state.q.shape[1:])
+        m0, m1 = self.input_max
+        shape = state.q.shape[1:]
+        a, r = self._commands(shape, np.clip(accel, -m0, m0), np.clip(yaw_rate, -m1, m1))
         rc = self.realised
-        a, r, aux, sensed, current = self._conditions(state, a, r)
-        h = self.scenario.dt / self.scenario.substeps
-        q = state.q.copy()
-        k = np.empty((4, *q.shape))
-        tmp = np.empty_like(q)
-        # psi' = r is constant over the step, so the RK4 stage headings are psi, psi + r h/2
-        # (twice) and psi + r h: their cosines and sines follow by angle addition.
-        ch, sh = np.cos(0.5 * h * r), np.sin(0.5 * h * r)
-        cf, sf = 1.0 - 2.0 * sh * sh, 2.0 * sh * ch  # cos, sin of r h
-        for _ in range(self.scenario.substeps):
-            c0, s0 = np.cos(q[PSI]), np.sin(q[PSI])
-            half = (c0 * ch - s0 * sh, s0 * ch + c0 * sh)
-            trig = ((c0, s0), half, half, (c0 * cf - s0 * sf, s0 * cf + c0 * sf))
-            self.derivative(q, a, r, out=k[0], heading_trig=trig[0], sensed=sensed,
-                            current=current)
-            for i, c in ((1, 0.5 * h), (2, 0.5 * h), (3, h)):
-                np.multiply(k[i - 1], c, out=tmp)
-                tmp += q
-                self.derivative(tmp, a, r, out=k[i], heading_trig=trig[i], sensed=sensed,
-                                current=current)
-            k[1] += k[2]  # q += h/6 (k1 + 2 k2 + 2 k3 + k4)
-            k[1] *= 2.0
-            k[1] += k[0]
-            k[1] += k[3]
-            k[1] *= h / 6.0
-            q += k[1]
-            np.clip(q[V], 0.0, self.v_max, out=q[V])
+        aux, sensed, drift = state.aux, None, self._no_drift
+        if rc is not None:
+            a, r, aux, sensed = self._conditions(state, a, r)
+            if rc.current_field is not None:
+                drift = rc.drift(aux, shape[0])
+        q = np.ascontiguousarray(state.q)
+        out = np.empty_like(q)
+        SK.integrate(self.kernel, self.path.kernel, q, a, r, sensed is not None,
+                     self._measurement(sensed), drift, out)
         t, steps = state.t + self.scenario.dt, state.steps + 1
         if rc is not None:
-            aux = rc.advance(aux, t, steps, q[SIGMA][:, 0])
-        return FleetState(q, t, steps, aux)
+            aux = rc.advance(aux, t, steps, out[SIGMA][:, 0])
+        return FleetState(out, t, steps, aux)
 
     def _conditions(self, state: FleetState, c0: FloatArray, c1: FloatArray
-                    ) -> tuple[FloatArray, FloatArray, Aux, Measurement | None,
-                               Callable[[FloatArray, FloatArray],
-                                        tuple[FloatArray, FloatArray]] | None]:
+                    ) -> tuple[FloatArray, FloatArray, Aux, Measurement | None]:
         """The operating conditions over one step (S8): the clipped physical command
-        (c0, c1) through the actuator (S8c), the new aux, the held measurement errors
-        (S8b) and the current field (S8a)."""
+        (c0, c1) through the actuator (S8c), the new aux and the held measurement errors
+        (S8b)."""
         rc = self.realised
-        sensed = current = None
-        aux = state.aux
-        if rc is not None:
-            aux = dict(aux)
-            if rc.actuation is not None:
-                m0, m1 = self.input_max
-                u = rc.actuate(aux, np.stack([c0 / m0, c1 / m1], axis=-1))
-                c0, c1 = u[..., 0] * m0, u[..., 1] * m1
-            sensed = rc.measurement_noise(aux, state.steps)
-            if rc.current_field is not None:
-                current = partial(rc.current, aux)
-        return c0, c1, aux, sensed, current
-
-    # ------------------------------------------------------------------ dynamic models (S9)
-    def flow_frame(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray,
-                                                 FloatArray, FloatArray]:
-        """S9 / paper eq. 5: (ground-relative velocity x', y'; course cos psi_W, sin psi_W;
-        total speed v_t) of a dynamic model's state rows ``q``. The velocity is relative
-        to the water: a current (S8a) adds to it. The unicycle's course is its heading
-        and v_t = v (signed); at v_t = 0 the AUV's course is its heading."""
-        psi, u = q[PSI], q[V]
-        cpsi, spsi = np.cos(psi), np.sin(psi)
-        if not isinstance(self.vehicle, AUV3DOF):
-            return u * cpsi, u * spsi, cpsi, spsi, u
-        sway = q[SWAY]
-        vx, vy = u * cpsi - sway * spsi, u * spsi + sway * cpsi  # R(psi) [u, v] (eq. 3)
-        v_t = np.hypot(u, sway)
-        moving = v_t > 0.0
-        safe = np.where(moving, v_t, 1.0)
-        return (vx, vy, np.where(moving, vx / safe, cpsi), np.where(moving, vy / safe, spsi),
-                v_t)
-
-    def _derivative_dynamic(self, q: FloatArray, force: FloatArray, torque: FloatArray,
-                            sensed: Measurement | None = None,
-                            current: Callable[[FloatArray, FloatArray],
-                                              tuple[FloatArray, FloatArray]] | None = None
-                            ) -> FloatArray:
-        """dq/dt of a dynamic model (S9) under held force and torque: eq. 3 kinematics
-        (the current, S8a, adds to the water-relative velocity R(psi) [u, v]), the model's
-        own rates (:mod:`coordpf_env.vehicles`), and the S2 target law on the flow-frame
-        errors (course psi_W, total speed v_t; measured ones under S8b)."""
-        x, y, sigma = q[X], q[Y], q[SIGMA]
-        vx, vy, cw, sw, v_t = self.flow_frame(q)
-        p = self.path.pose(sigma)
-        px, py = offset_point(p.x, p.y, p.cos_theta, p.sin_theta, self.d)
-        out = np.empty_like(q)
-        out[X], out[Y], out[PSI] = vx, vy, q[R]
-        if current is not None:
-            wx, wy = current(x, y)
-            out[X] += wx
-            out[Y] += wy
-        if sensed is not None:
-            x, y, v_t = x + sensed.x, y + sensed.y, v_t + sensed.v
-            cw, sw = sensed.heading(cw, sw)
-        s_e, _, cos_pe, _ = frenet_errors(x, y, cw, sw, px, py, p.cos_theta, p.sin_theta)
-        model = self.vehicle
-        if isinstance(model, AUV3DOF):
-            out[V], out[SWAY], out[R] = model.rates(q[V], q[SWAY], q[R], force, torque)
-        else:
-            assert isinstance(model, DynamicUnicycle)
-            out[V], out[R] = model.rates(q[V], q[R], force, torque)
-        out[SIGMA] = target_speed(s_e, v_t, cos_pe, self.scenario.k1) / (1.0 - self.d * p.kappa)
-        return out
-
-    def _step_dynamic(self, state: FleetState, force: FloatArray, torque: FloatArray
-                      ) -> FleetState:
-        """One control period of a dynamic model: classic RK4, inputs clipped and held."""
-        f_max, n_max = self.input_max
-        f = np.broadcast_to(np.clip(force, -f_max, f_max), state.q.shape[1:])
-        n = np.broadcast_to(np.clip(torque, -n_max, n_max), state.q.shape[1:])
-        f, n, aux, sensed, current = self._conditions(state, f, n)
-        h = self.scenario.dt / self.scenario.substeps
-        q = state.q.copy()
-        for _ in range(self.scenario.substeps):
-            k1 = self._derivative_dynamic(q, f, n, sensed, current)
-            k2 = self._derivative_dynamic(q + 0.5 * h * k1, f, n, sensed, current)
-            k3 = self._derivative_dynamic(q + 0.5 * h * k2, f, n, sensed, current)
-            k4 = self._derivative_dynamic(q + h * k3, f, n, sensed, current)
-            q += (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        t, steps = state.t + self.scenario.dt, state.steps + 1
-        if self.realised is not None:
-            aux = self.realised.advance(aux, t, steps, q[SIGMA][:, 0])
-        return FleetState(q, t, steps, aux)
+        assert rc is not None
+        aux = dict(state.aux)
+        if rc.actuation is not None:
+            m0, m1 = self.input_max
+            u = rc.actuate(aux, np.stack([c0 / m0, c1 / m1], axis=-1))
+            c0, c1 = self._commands(c0.shape, u[..., 0] * m0, u[..., 1] * m1)
+        return c0, c1, aux, rc.measurement_noise(aux, state.steps)
 
     # ------------------------------------------------------------------ observation
     def frame(self, state: FleetState) -> Frame:
-        """Errors (S2), coordination (S4) and reference speeds at the current state.
+        """Errors (S2), coordination (S4), reference speeds and the S7 formation error at
+        the current state (:meth:`evaluate` without the reward)."""
+        return self.evaluate(state).frame
+
+    def evaluate(self, state: FleetState, action: FloatArray | None = None,
+                 minimal: bool = False) -> Evaluation:
+        """The frame at ``state``, its observation and, given the clipped normalised
+        ``action`` (W, N, 2) that led to it, the reward's terms; one compiled pass
+        (:func:`coordpf_env.step_kernel.evaluate`).
 
         A dynamic model's errors are those of its flow frame (S9: course psi_W = psi +
         beta and total speed v_t in place of psi and v), and its observation carries
@@ -427,96 +368,61 @@ class FleetCore:
         ``Frame.obs`` holds the true quantities; ``Frame.measured`` what the agents
         observe: the same object in the ideal world, else computed from the measured
         pose (S8b) and the followers' predicted sigma_1 (S8d, with the age of
-        information ``aoi``).
+        information ``aoi``). ``minimal`` selects the minimal observation layout.
         """
-        x, y, psi, v, sigma = state.q[:5]
-        tgt = self.targets(sigma)
-        if self.kinematic:
-            cpsi, spsi = np.cos(psi), np.sin(psi)
-        else:  # S9: the flow frame's course psi_W = psi + beta and total speed v_t
-            _, _, cpsi, spsi, v = self.flow_frame(state.q)
+        q = np.ascontiguousarray(state.q)
+        w, n = q.shape[1], q.shape[2]
         t = state.t[:, None]  # (W, 1): the leader's desired speed v_1^d(t) and its rate (S4)
-        v1, v1_dot = self.leader_speed.value(t), self.leader_speed.rate(t)
-        obs, slot = self._quantities(x, y, cpsi, spsi, v, tgt, sigma[:, :1], v1, v1_dot)
-        measured = obs
+        v1 = np.ascontiguousarray(np.broadcast_to(self.leader_speed.value(t), (w, 1))[:, 0],
+                                  dtype=np.float64)
+        v1_dot = np.ascontiguousarray(np.broadcast_to(self.leader_speed.rate(t), (w, 1))[:, 0],
+                                      dtype=np.float64)
         rc = self.realised
-        if rc is not None and (rc.sensing is not None or rc.link is not None):
+        sensed = linked = False
+        meas, sigma_hat, aoi = self._no_meas, self._no_link, self._no_link
+        if rc is not None:
             m = rc.measurement_noise(state.aux, state.steps)
             if m is not None:
-                x, y, v = x + m.x, y + m.y, v + m.v
-                cpsi, spsi = m.heading(cpsi, spsi)
+                sensed, meas = True, self._measurement(m)
             if rc.link is not None:
-                sigma1_hat, aoi = rc.received(state.aux, state.t)
-                sigma1_hat[:, 0] = sigma[:, 0]  # the leader has its own datum
-                aoi[:, 0] = 0.0
-            else:
-                sigma1_hat, aoi = sigma[:, :1], None
-            measured, _ = self._quantities(x, y, cpsi, spsi, v, tgt, sigma1_hat, v1, v1_dot)
-            if aoi is not None:
-                measured = measured._replace(aoi=aoi)
-        if not self.kinematic:  # S9 fields (measured as they are)
-            fields = self._model_fields(state.q)
-            obs = obs._replace(**fields)
-            measured = measured._replace(**fields)
-        return Frame(obs, tgt.x, tgt.y, tgt.theta, slot.x, slot.y, measured)
-
-    def _quantities(self, x: FloatArray, y: FloatArray, cpsi: FloatArray, spsi: FloatArray,
-                    v: FloatArray, tgt: OffsetSample, sigma1: FloatArray,
-                    v1: FloatArray | float, v1_dot: FloatArray | float
-                    ) -> tuple[Obs, OffsetSample]:
-        """The observation quantities of a pose (x, y, heading (cos, sin), speed v) relative
-        to the targets ``tgt``, with the leader's datum ``sigma1`` ((W, 1) or (W, N));
-        and the formation slots at sigma1 + b_i."""
-        s_e, y_e, cos_pe, sin_pe = frenet_errors(x, y, cpsi, spsi, tgt.x, tgt.y,
-                                                 tgt.cos_theta, tgt.sin_theta)
-        psi_e = np.arctan2(sin_pe, cos_pe)
-        s_dot = target_speed(s_e, v, cos_pe, self.scenario.k1)
-        slot_sigma = sigma1 + self.b  # leader's datum sigma_1 plus the slot offset
-        slot_base = self.path.evaluate(slot_sigma)
-        slot = offset_sample(slot_base, slot_sigma, self.d, self.theta0)
-        delta_s = coordination_error(slot.arc_length, tgt.arc_length, self.lap)
-        sc = self.scenario
-        v_d = desired_speed(slot.stretch, v1, sc.k_v, delta_s, self.follower)
-        v_d_dot = desired_speed_rate(self.d, slot_base.dkappa, slot.stretch, v1, v1_dot,
-                                     sc.k_v, delta_s, s_dot, self.follower)
-        obs = Obs(s_e, y_e, psi_e, delta_s, v.copy(), tgt.kappa, tgt.dkappa, s_dot, v_d, v_d_dot)
-        return obs, slot
-
-    def _model_fields(self, q: FloatArray) -> dict[str, FloatArray]:
-        """The S9 observation fields of a dynamic model's state: r (and sway, beta)."""
-        out = {name: q[_ROW[name]].copy() for name in self.vehicle.extra_rows}
-        if isinstance(self.vehicle, AUV3DOF):
-            out["beta"] = np.arctan2(q[SWAY], q[V])
-        return out
+                linked = True
+                sigma_hat, aoi = rc.received(state.aux, state.t)
+        truth = np.empty((SK.QUANTITIES, w, n))
+        measured = np.empty((SK.QUANTITIES, w, n)) if sensed or linked else truth
+        extra = np.empty((SK.EXTRA_ROWS, w, n))
+        terms = np.empty((len(TERMS), w, n))
+        reward = np.empty((w, n))
+        terminated = np.empty(w, dtype=np.bool_)
+        layout, low, high = self._layouts[minimal]
+        obs = np.empty((w, n, layout.shape[0]), dtype=np.float32)
+        rewarded = action is not None
+        act = (np.ascontiguousarray(action, dtype=np.float64) if rewarded
+               else self._no_meas.reshape(1, 1, 5)[:, :, :2])
+        SK.evaluate(self.kernel, self.path.kernel, q, state.steps, v1, v1_dot, sensed, meas,
+                    linked, sigma_hat, aoi, act, rewarded, layout, low, high, truth, measured,
+                    extra, terms, reward, terminated, obs)
+        fields = {name: truth[QUANTITY_ROW[name]] for name in self.vehicle.obs_fields}
+        true_obs = Obs(*truth[:len(OBS_NAMES)], **fields)
+        if measured is truth:
+            seen = true_obs
+        else:
+            seen = Obs(*measured[:len(OBS_NAMES)], **fields,
+                       **({"aoi": measured[QUANTITY_ROW["aoi"]]} if "aoi" in self.extras
+                          else {}))
+        frame = Frame(true_obs, extra[0], extra[1], extra[2], extra[3], extra[4], seen,
+                      extra[5])
+        return Evaluation(frame, obs, terms, reward, terminated)
 
     def formation_error(self, state: FleetState, frame: Frame) -> FloatArray:
-        """S7 geometric formation error (W, N) [m], independent of the targets.
+        """S7 geometric formation error (W, N) [m] of the state ``frame`` was computed from
+        (:attr:`Frame.formation_error`), independent of the targets.
 
         Followers: distance to the formation slot defined by the leader's target.
         Leader: distance to its own path (local projection, Newton from its target).
         """
-        x, y = state.q[X], state.q[Y]
-        err = np.hypot(x - frame.slot_x, y - frame.slot_y)
-        sig = state.q[SIGMA][:, :1].copy()
-        qx, qy = x[:, :1], y[:, :1]
-        for _ in range(3):
-            p = self.path.pose(sig)
-            ex, ey = qx - p.x, qy - p.y
-            along = ex * p.cos_theta + ey * p.sin_theta
-            normal = -ex * p.sin_theta + ey * p.cos_theta
-            sig = sig + along / (1.0 - p.kappa * normal)
-        p = self.path.pose(sig)
-        err[:, :1] = np.hypot(qx - p.x, qy - p.y)
-        return err
+        return frame.formation_error
 
     # ------------------------------------------------------------------ episode
-    def terminated(self, state: FleetState, frame: Frame) -> np.ndarray:
-        """(W,) bool: a vehicle left the corridor, or the state is not finite."""
-        c = self.scenario.corridor
-        out = (np.abs(frame.obs.s_e) > c) | (np.abs(frame.obs.y_e) > c)
-        bad = ~np.isfinite(state.q).all(axis=(0, 2))
-        return np.asarray(out.any(axis=1) | bad)
-
     def truncated(self, state: FleetState) -> np.ndarray:
         """(W,) bool: the horizon is reached."""
         return state.steps >= self.scenario.max_steps

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from coordpf_env.jit import equation
 from coordpf_env.paths import FloatArray, wrap_to_pi
 
 __all__ = [
@@ -29,6 +30,7 @@ __all__ = [
 ]
 
 
+@equation
 def frenet_errors(qx: ArrayLike, qy: ArrayLike, cos_psi: ArrayLike, sin_psi: ArrayLike,
                   px: ArrayLike, py: ArrayLike, cos_theta: ArrayLike, sin_theta: ArrayLike,
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -46,6 +48,7 @@ def frenet_errors(qx: ArrayLike, qy: ArrayLike, cos_psi: ArrayLike, sin_psi: Arr
     return s_e, y_e, cos_pe, sin_pe
 
 
+@equation
 def target_speed(s_e: ArrayLike, v: ArrayLike, cos_psi_e: ArrayLike, k1: ArrayLike) -> FloatArray:
     """S2 / paper eq. (9a): the virtual target's speed s_dot = k1 s_e + v cos psi_e."""
     return np.multiply(k1, s_e) + np.multiply(v, cos_psi_e)

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from coordpf_env.jit import equation
 from coordpf_env.paths import FloatArray, Path, PathSample
 
 #: Smallest admissible 1 - d*kappa anywhere along the path (SPEC S3 margin).
@@ -40,11 +41,29 @@ class OffsetSample(NamedTuple):
     arc_length: FloatArray  # s_i(sigma), S3a
 
 
+@equation
 def offset_point(x: FloatArray, y: FloatArray, cos_theta: FloatArray, sin_theta: FloatArray,
-                 d: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """S3: p_i = p + d n with the left normal n = (-sin theta, cos theta)."""
-    dd = np.asarray(d, dtype=np.float64)
-    return x - dd * sin_theta, y + dd * cos_theta
+                 d: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """S3: p_i = p + d n with the left normal n = (-sin theta, cos theta).
+
+    Scalars or arrays (``d`` a number or an array): the compiled step uses it too.
+    """
+    return x - d * sin_theta, y + d * cos_theta
+
+
+@equation
+def own_curvature(kappa: FloatArray, dkappa: FloatArray, stretch: FloatArray
+                  ) -> tuple[FloatArray, FloatArray]:
+    """S3: (kappa_i, dkappa_i/ds_i) = (kappa / stretch, g / stretch^3), stretch = 1 - d kappa."""
+    inv = 1.0 / stretch
+    return kappa * inv, dkappa * inv**3
+
+
+@equation
+def own_arc_length(sigma: FloatArray, d: FloatArray, theta: FloatArray, theta0: float
+                   ) -> FloatArray:
+    """S3a: s_i = sigma - d (theta(sigma) - theta(0))."""
+    return sigma - d * (theta - theta0)
 
 
 def offset_sample(base: PathSample, sigma: FloatArray, d: ArrayLike, theta0: float) -> OffsetSample:
@@ -54,19 +73,10 @@ def offset_sample(base: PathSample, sigma: FloatArray, d: ArrayLike, theta0: flo
     """
     d = np.asarray(d, dtype=np.float64)
     stretch = 1.0 - d * base.kappa
-    inv = 1.0 / stretch
     px, py = offset_point(base.x, base.y, base.cos_theta, base.sin_theta, d)
-    return OffsetSample(
-        px,
-        py,
-        base.theta,
-        base.cos_theta,
-        base.sin_theta,
-        base.kappa * inv,
-        base.dkappa * inv**3,
-        stretch,
-        sigma - d * (base.theta - theta0),  # S3a
-    )
+    kappa, dkappa = own_curvature(base.kappa, base.dkappa, stretch)
+    return OffsetSample(px, py, base.theta, base.cos_theta, base.sin_theta, kappa, dkappa,
+                        stretch, own_arc_length(sigma, d, base.theta, theta0))
 
 
 def min_stretch(base: Path, d: float) -> tuple[float, float]:

@@ -28,13 +28,14 @@ scenario that holds a path can be compared, hashed into a config digest and logg
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
+from abc import ABC
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coordpf_env import path_kernels as K
 from coordpf_env import validate as V
 from coordpf_env.validate import Flag, Number, Points, spec, validate_fields
 
@@ -103,15 +104,22 @@ class Path(ABC):
 
     length: float
     closed: bool
+    #: the path reduced to arrays for the compiled geometry (set at construction)
+    kernel: K.PathKernel
 
-    @abstractmethod
     def evaluate(self, sigma: ArrayLike) -> PathSample:
-        """Geometry at arc lengths ``sigma`` [m] (any shape, any real values)."""
+        """Geometry at arc lengths ``sigma`` [m] (any shape, any real values).
+
+        Computed by the compiled geometry (:func:`coordpf_env.path_kernels.geometry`),
+        the code the simulator's step runs.
+        """
+        g = K.evaluate(self.kernel, np.asarray(sigma, dtype=np.float64))
+        return PathSample(g[0], g[1], g[2], g[3], g[4], g[5], g[6])
 
     def pose(self, sigma: ArrayLike) -> Pose:
         """Position, tangent and curvature only, at arc lengths ``sigma``."""
-        p = self.evaluate(sigma)
-        return Pose(p.x, p.y, p.cos_theta, p.sin_theta, p.kappa)
+        g = K.evaluate(self.kernel, np.asarray(sigma, dtype=np.float64), full=False)
+        return Pose(g[0], g[1], g[3], g[4], g[5])
 
     @property
     def lap_turn(self) -> float:
@@ -146,20 +154,9 @@ class Line(Path):
 
     def __post_init__(self) -> None:
         validate_fields(self)
-
-    def evaluate(self, sigma: ArrayLike) -> PathSample:
-        s = np.asarray(sigma, dtype=np.float64)
         c, sn = math.cos(self.heading), math.sin(self.heading)
-        zeros = np.zeros_like(s)
-        return PathSample(
-            self.start[0] + c * s,
-            self.start[1] + sn * s,
-            zeros + self.heading,
-            zeros + c,
-            zeros + sn,
-            zeros,
-            zeros.copy(),
-        )
+        object.__setattr__(self, "kernel", K.path_kernel(
+            K.LINE, [self.start[0], self.start[1], self.heading, c, sn]))
 
 
 @dataclass(frozen=True)
@@ -179,6 +176,10 @@ class Circle(Path):
     def __post_init__(self) -> None:
         validate_fields(self)
         object.__setattr__(self, "length", TWO_PI * self.radius)
+        dirn = self.direction
+        object.__setattr__(self, "kernel", K.path_kernel(
+            K.CIRCLE, [self.center[0], self.center[1], self.radius, dirn, self.start_angle,
+                       dirn / self.radius]))
 
     @property
     def direction(self) -> float:
@@ -188,30 +189,6 @@ class Circle(Path):
     @property
     def lap_turn(self) -> float:
         return self.direction * TWO_PI
-
-    def pose(self, sigma: ArrayLike) -> Pose:
-        s = np.asarray(sigma, dtype=np.float64)
-        dirn = self.direction
-        phi = self.start_angle + (dirn / self.radius) * s
-        cp, sp = np.cos(phi), np.sin(phi)
-        return Pose(self.center[0] + self.radius * cp, self.center[1] + self.radius * sp,
-                    -dirn * sp, dirn * cp, np.full_like(s, dirn / self.radius))
-
-    def evaluate(self, sigma: ArrayLike) -> PathSample:
-        s = np.asarray(sigma, dtype=np.float64)
-        dirn = self.direction
-        phi = self.start_angle + dirn * s / self.radius
-        cp, sp = np.cos(phi), np.sin(phi)
-        kappa = np.full_like(s, dirn / self.radius)
-        return PathSample(
-            self.center[0] + self.radius * cp,
-            self.center[1] + self.radius * sp,
-            phi + dirn * (0.5 * math.pi),
-            -dirn * sp,
-            dirn * cp,
-            kappa,
-            np.zeros_like(s),
-        )
 
 
 # --------------------------------------------------------------------------- composite
@@ -353,11 +330,7 @@ class Composite(Path):
         table = np.array(nodes, dtype=np.float64)
         # cos/sin of each node's heading, tabulated (columns 6, 7)
         table = np.column_stack([table, np.cos(table[:, 3]), np.sin(table[:, 3])])
-        object.__setattr__(self, "_table", table)
-        object.__setattr__(self, "_poly", np.array(poly, dtype=np.float64))  # (nodes, 2, D)
         object.__setattr__(self, "_starts", tuple(starts))
-        object.__setattr__(self, "_has_clothoid", any(row[5] != 0.0 for row in nodes))
-        object.__setattr__(self, "_bins", self._node_bins(table[:, 0], s0))
         object.__setattr__(self, "_end", (x, y, th))
         turn_total = th - self.heading
         if self.closed:
@@ -371,6 +344,13 @@ class Composite(Path):
             object.__setattr__(self, "_lap_turn", k * TWO_PI)
         else:
             object.__setattr__(self, "_lap_turn", 0.0)
+        bins = self._node_bins(table[:, 0], s0)
+        inv_width, bin_start, bin_next = bins if bins is not None else (0.0, None, None)
+        object.__setattr__(self, "kernel", K.path_kernel(
+            K.COMPOSITE, [float(self.closed), s0, self._lap_turn, float(bins is not None),
+                          inv_width],
+            ta=table, tb=np.array(poly, dtype=np.float64), tc=bin_next, td=table[:, 0],
+            ie=bin_start))
 
     @staticmethod
     def _parse(i: int, seg: tuple[object, ...], kap_prev: float
@@ -413,20 +393,6 @@ class Composite(Path):
         start = np.searchsorted(node_sigma, np.arange(count) * width, side="right") - 1
         return 1.0 / width, start.astype(np.intp), np.append(node_sigma[1:], np.inf)
 
-    def _node_index(self, u: FloatArray) -> np.ndarray:
-        """Index of the last node at or below each u in [0, length] (NaN: any index)."""
-        tab: FloatArray = self._table  # type: ignore[attr-defined]
-        bins = self._bins  # type: ignore[attr-defined]
-        if bins is None:
-            return np.clip(np.searchsorted(tab[:, 0], u, side="right") - 1, 0, len(tab) - 1)
-        inv_width, start, nxt = bins
-        with np.errstate(invalid="ignore"):  # NaN sigma: propagated by the geometry
-            b = (u * inv_width).astype(np.intp)
-        j = start[np.clip(b, 0, len(start) - 1)]
-        j += u >= nxt[j]
-        j -= u < tab[j, 0]
-        return j
-
     @staticmethod
     def _advance(x: float, y: float, th: float, kap: float, ln: float) -> tuple[float, ...]:
         if kap == 0.0:
@@ -446,54 +412,6 @@ class Composite(Path):
     def joins(self) -> tuple[float, ...]:
         """Arc length at which each segment starts [m] (0 first), then ``length``."""
         return (*self._starts, self.length)  # type: ignore[attr-defined]
-
-    def _geometry(self, sigma: ArrayLike, full: bool) -> tuple[FloatArray, ...]:
-        """(x, y, cos, sin, kappa[, theta, dkappa]) at arc lengths; ``full`` adds the last two."""
-        s = np.asarray(sigma, dtype=np.float64)
-        tab: FloatArray = self._table  # type: ignore[attr-defined]
-        if self.closed:
-            laps = np.floor(s / self.length)
-            u = s - laps * self.length
-            extra = np.zeros_like(s)
-        else:
-            u = np.clip(s, 0.0, self.length)
-            extra = s - u  # straight continuation beyond either end
-        idx = self._node_index(u)
-        s0, x0, y0, th0, kap, g, c0, s0n = (tab[idx, j] for j in range(8))
-        du = u - s0
-        clothoids = self._has_clothoid  # type: ignore[attr-defined]
-        th = th0 + du * (kap + (0.5 * g) * du) if clothoids else th0 + kap * du
-        straight = kap == 0.0
-        safe_k = np.where(straight, 1.0, kap)
-        ct, st = np.cos(th), np.sin(th)
-        x = np.where(straight, x0 + du * c0, x0 + (st - s0n) / safe_k)
-        y = np.where(straight, y0 + du * s0n, y0 - (ct - c0) / safe_k)
-        if clothoids:
-            on = np.flatnonzero(g)  # samples on clothoids (flat indices)
-            if on.size:  # Taylor polynomial from the node below (class docstring)
-                tau = du.reshape(-1)[on][:, None]
-                c = self._poly[idx.reshape(-1)[on]]  # type: ignore[attr-defined]  # (M, 2, D)
-                pxy = c[..., -1]
-                for m in range(CLOTHOID_DEGREE - 2, -1, -1):
-                    pxy = pxy * tau + c[..., m]
-                pxy *= tau
-                x.reshape(-1)[on] = x0.reshape(-1)[on] + pxy[:, 0]
-                y.reshape(-1)[on] = y0.reshape(-1)[on] + pxy[:, 1]
-            kap = kap + g * du
-        outside = extra != 0.0
-        kap = np.where(outside, 0.0, kap)
-        x, y = x + extra * ct, y + extra * st
-        if not full:
-            return x, y, ct, st, kap
-        dkappa = np.where(outside, 0.0, g)
-        return x, y, ct, st, kap, th + laps * self.lap_turn if self.closed else th, dkappa
-
-    def evaluate(self, sigma: ArrayLike) -> PathSample:
-        x, y, ct, st, kap, th, dkappa = self._geometry(sigma, full=True)
-        return PathSample(x, y, th, ct, st, kap, dkappa)
-
-    def pose(self, sigma: ArrayLike) -> Pose:
-        return Pose(*self._geometry(sigma, full=False))
 
 
 def clothoid_transitions(segments: tuple[tuple[object, ...], ...], transition: float,
@@ -606,8 +524,9 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
 class ParametricPath(Path):
     """A curve c(t), t in [t0, t1], reparameterised to arc length at construction.
 
-    Subclasses provide :meth:`_curve` (c and its first three t-derivatives,
-    vectorised) and call :meth:`_build_table` from ``__post_init__``. The path is
+    Subclasses set ``_curve_spec`` (the curve's kind and parameters for the compiled
+    :func:`~coordpf_env.path_kernels.curve`, which evaluates c and its first three
+    t-derivatives) and call :meth:`_build_table` from ``__post_init__``. The path is
     closed, periodic (repeats with a translation, e.g. a sinusoid) or open
     (straight continuation beyond its ends).
     """
@@ -615,10 +534,22 @@ class ParametricPath(Path):
     _t0: float
     _t1: float
     _periodic_shift: tuple[float, float] | None  # translation per period, None if not periodic
+    #: (fp (CURVE_PARAMS + 9,) with the curve kind at index 8, tb, td) of the compiled curve
+    _curve_spec: tuple[np.ndarray, np.ndarray, np.ndarray]
 
-    @abstractmethod
+    @staticmethod
+    def _spec(kind: int, params: list[float], tb: np.ndarray | None = None,
+              td: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A ``_curve_spec`` from the curve kind and its parameters."""
+        fp = np.zeros(K.CURVE_PARAMS + 9)
+        fp[8] = kind
+        fp[K.CURVE_PARAMS:K.CURVE_PARAMS + len(params)] = params
+        k = K.path_kernel(kind, fp, tb=tb, td=td)
+        return k.fp, k.tb, k.td
+
     def _curve(self, t: FloatArray) -> tuple[FloatArray, ...]:
-        """Return (x, y, x', y', x'', y'', x''', y''') at parameter values t."""
+        """(x, y, x', y', x'', y'', x''', y''') at parameter values t (compiled)."""
+        return K.evaluate_curve(*self._curve_spec, t)
 
     def _speed(self, t: FloatArray) -> FloatArray:
         c = self._curve(t)
@@ -671,6 +602,13 @@ class ParametricPath(Path):
                 raise ValueError(f"{name}: a closed/periodic curve must turn by a multiple "
                                  f"of 2*pi per period, turns {turn:.6g} rad")
             object.__setattr__(self, "_lap_turn_value", TWO_PI * round(turn / TWO_PI))
+        fp, tb, td = self._curve_spec
+        fp = fp.copy()
+        shift = self._periodic_shift
+        fp[:8] = [float(self.closed or shift is not None), total, h, n, self.lap_turn,
+                  float(shift is not None), *(shift or (0.0, 0.0))]
+        object.__setattr__(self, "kernel", K.path_kernel(
+            K.PARAMETRIC, fp, ta=self._hermite, tb=tb, tc=theta, td=td))  # type: ignore[attr-defined]
 
     def _invert(self, targets: FloatArray, fine: FloatArray, sig_fine: FloatArray) -> FloatArray:
         t = np.interp(targets, sig_fine, fine)
@@ -691,63 +629,13 @@ class ParametricPath(Path):
         object.__setattr__(self, "_hermite", coef)  # (n, 4)
 
     def _t_of_sigma(self, u: FloatArray) -> FloatArray:
-        """Cubic Hermite interpolation of t(sigma) on the uniform grid, u in [0, length]."""
-        pos = u * (1.0 / self._h)  # type: ignore[attr-defined]
-        j = np.minimum(np.maximum(pos.astype(np.int64), 0), self._n - 1)  # type: ignore[attr-defined]
-        tau = pos - j
-        c = self._hermite[j]  # type: ignore[attr-defined]
-        return c[..., 0] + tau * (c[..., 1] + tau * (c[..., 2] + tau * c[..., 3]))
+        """Cubic Hermite interpolation of t(sigma) on the uniform grid, u in [0, length]
+        (the compiled :func:`~coordpf_env.path_kernels.hermite`)."""
+        return K.evaluate_hermite(self._hermite, self._h, self._n, u)  # type: ignore[attr-defined]
 
     @property
     def lap_turn(self) -> float:
         return float(self._lap_turn_value) if self.closed else 0.0  # type: ignore[attr-defined]
-
-    def _geometry(self, sigma: ArrayLike, full: bool) -> tuple[FloatArray, ...]:
-        """(x, y, cos, sin, kappa[, theta, dkappa]) at arc lengths; ``full`` adds the last two."""
-        s = np.asarray(sigma, dtype=np.float64)
-        periodic = self.closed or self._periodic_shift is not None
-        if periodic:
-            laps = np.floor(s / self.length)
-            u = s - laps * self.length
-        else:
-            u = np.minimum(np.maximum(s, 0.0), self.length)
-            extra = s - u
-        t = self._t_of_sigma(u)
-        x, y, dx, dy, ddx, ddy, dddx, dddy = self._curve(t)
-        speed2 = dx * dx + dy * dy
-        inv = 1.0 / np.sqrt(speed2)
-        ct, st = dx * inv, dy * inv
-        cross = dx * ddy - dy * ddx
-        kappa = cross * (inv * inv * inv)
-        if full:
-            dot = dx * ddx + dy * ddy
-            dkappa = ((dx * dddy - dy * dddx) * speed2 - 3.0 * cross * dot) * (inv**6)
-            j = np.clip((u / self._h).astype(np.int64), 0, self._n)  # type: ignore[attr-defined]
-            th_node = self._theta_nodes[j]  # type: ignore[attr-defined]
-            theta = th_node + wrap_to_pi(np.arctan2(st, ct) - th_node)
-        if periodic:
-            if full:
-                theta = theta + laps * self.lap_turn
-            if self._periodic_shift is not None:
-                x = x + laps * self._periodic_shift[0]
-                y = y + laps * self._periodic_shift[1]
-        else:  # straight continuation beyond the ends
-            out = extra != 0.0
-            x = x + extra * ct
-            y = y + extra * st
-            kappa = np.where(out, 0.0, kappa)
-            if full:
-                dkappa = np.where(out, 0.0, dkappa)
-        if full:
-            return x, y, ct, st, kappa, theta, dkappa
-        return x, y, ct, st, kappa
-
-    def evaluate(self, sigma: ArrayLike) -> PathSample:
-        x, y, ct, st, kappa, theta, dkappa = self._geometry(sigma, full=True)
-        return PathSample(x, y, theta, ct, st, kappa, dkappa)
-
-    def pose(self, sigma: ArrayLike) -> Pose:
-        return Pose(*self._geometry(sigma, full=False))
 
 
 @dataclass(frozen=True)
@@ -775,18 +663,12 @@ class Sinusoid(ParametricPath):
         object.__setattr__(self, "_t1", self.wavelength)
         c, s = math.cos(self.heading), math.sin(self.heading)
         object.__setattr__(self, "_periodic_shift", (self.wavelength * c, self.wavelength * s))
+        # local frame (t, A sin wt), rotated by the heading (c, s), shifted to the origin
+        w, a = TWO_PI / self.wavelength, self.amplitude
+        object.__setattr__(self, "_curve_spec", self._spec(
+            K.SINUSOID, [w, self.origin[0], self.origin[1], c, s, a, a * w, -a * w * w,
+                         -a * w**3]))
         self._build_table("Sinusoid")
-
-    def _curve(self, t: FloatArray) -> tuple[FloatArray, ...]:
-        # local frame: (t, A sin wt); rotated by the heading (c, s) and shifted to the origin
-        w = TWO_PI / self.wavelength
-        a = self.amplitude
-        c, s = math.cos(self.heading), math.sin(self.heading)
-        sw, cw = np.sin(w * t), np.cos(w * t)
-        ly, ldy = a * sw, (a * w) * cw
-        lddy, ldddy = (-a * w * w) * sw, (-a * w**3) * cw
-        return (self.origin[0] + c * t - s * ly, self.origin[1] + s * t + c * ly,
-                c - s * ldy, s + c * ldy, -s * lddy, c * lddy, -s * ldddy, c * ldddy)
 
 
 @dataclass(frozen=True)
@@ -812,22 +694,9 @@ class Lemniscate(ParametricPath):
         object.__setattr__(self, "_t0", 0.0)
         object.__setattr__(self, "_t1", TWO_PI)
         object.__setattr__(self, "_periodic_shift", None)
+        object.__setattr__(self, "_curve_spec", self._spec(
+            K.LEMNISCATE, [self.a, self.b, self.center[0], self.center[1]]))
         self._build_table("Lemniscate")
-
-    def _curve(self, t: FloatArray) -> tuple[FloatArray, ...]:
-        a, b = self.a, self.b
-        ct, st = np.cos(t), np.sin(t)
-        c2, s2 = np.cos(2 * t), np.sin(2 * t)
-        return (
-            self.center[0] + a * ct,
-            self.center[1] + 0.5 * b * s2,
-            -a * st,
-            b * c2,
-            -a * ct,
-            -2 * b * s2,
-            a * st,
-            -4 * b * c2,
-        )
 
 
 @dataclass(frozen=True)
@@ -873,11 +742,10 @@ class WaypointSpline(ParametricPath):
         object.__setattr__(self, "points", tuple(map(tuple, pts.tolist())))
         knots = np.concatenate([[0.0], np.cumsum(chords)])
         coef = np.stack([self._spline_coefficients(knots, loop[:, k]) for k in range(2)])
-        object.__setattr__(self, "_knots", knots)
-        object.__setattr__(self, "_coef", coef)  # (2, segments, 4)
         object.__setattr__(self, "_t0", 0.0)
         object.__setattr__(self, "_t1", float(knots[-1]))
         object.__setattr__(self, "_periodic_shift", None)
+        object.__setattr__(self, "_curve_spec", self._spec(K.SPLINE, [], tb=coef, td=knots))
         self._build_table("WaypointSpline.points", self.points)
 
     def _spline_coefficients(self, knots: FloatArray, vals: FloatArray) -> FloatArray:
@@ -900,17 +768,3 @@ class WaypointSpline(ParametricPath):
         b = (vals[1:] - vals[:-1]) / h - h * (2 * c[:-1] + c[1:]) / 3
         d = (c[1:] - c[:-1]) / (3 * h)
         return np.stack([a, b, c[:-1], d], axis=1)
-
-    def _curve(self, t: FloatArray) -> tuple[FloatArray, ...]:
-        knots: FloatArray = self._knots  # type: ignore[attr-defined]
-        seg = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
-        u = t - knots[seg]
-        out: list[FloatArray] = []
-        derivs = []
-        for k in range(2):
-            a, b, c, d = (self._coef[k][seg, j] for j in range(4))  # type: ignore[attr-defined]
-            derivs.append((a + u * (b + u * (c + u * d)), b + u * (2 * c + 3 * d * u),
-                           2 * c + 6 * d * u, 6 * d))
-        for order in range(4):
-            out.extend([derivs[0][order], derivs[1][order]])
-        return tuple(out)

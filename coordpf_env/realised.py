@@ -33,6 +33,7 @@ from coordpf_env.conditions import (
     normals,
     uniforms,
 )
+from coordpf_env.jit import equation
 from coordpf_env.paths import FloatArray
 from coordpf_env.speed import SpeedProfile
 
@@ -53,7 +54,14 @@ class Measurement(NamedTuple):
 
     def heading(self, cpsi: FloatArray, spsi: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(cos, sin) of the measured heading psi + e_psi, from those of the true one."""
-        return cpsi * self.cos_psi - spsi * self.sin_psi, spsi * self.cos_psi + cpsi * self.sin_psi
+        return measured_heading(cpsi, spsi, self.cos_psi, self.sin_psi)
+
+
+@equation
+def measured_heading(cpsi: FloatArray, spsi: FloatArray, cos_e: FloatArray, sin_e: FloatArray
+                     ) -> tuple[FloatArray, FloatArray]:
+    """S8b: (cos, sin) of psi + e_psi by angle addition (numbers or arrays)."""
+    return cpsi * cos_e - spsi * sin_e, spsi * cos_e + cpsi * sin_e
 
 
 class RealisedConditions:
@@ -155,14 +163,18 @@ class RealisedConditions:
         """The water velocity (w_x, w_y) [m/s] at positions (W, N)."""
         c = self.current_field
         assert c is not None
-        if "current" in aux:  # Gauss-Markov: a negative speed draw flows the other way
+        drift = self.drift(aux, x.shape[0])
+        return c.velocity(x, y, drift[:, :1], drift[:, 1:])
+
+    def drift(self, aux: Aux, w: int) -> FloatArray:
+        """Each world's uniform (speed, direction) (W, 2) of this step (the Gauss-Markov
+        state, a negative speed draw flowing the other way; else the field's own)."""
+        c = self.current_field
+        if "current" in aux:
             c0 = aux["current"][:, :1]
-            speed = np.abs(c0)
-            direction = aux["current"][:, 1:] + np.where(c0 < 0, math.pi, 0.0)
-        else:
-            speed = np.full((x.shape[0], 1), getattr(c, "speed", 0.0))
-            direction = np.full((x.shape[0], 1), getattr(c, "direction", 0.0))
-        return c.velocity(x, y, speed, direction)
+            return np.concatenate([np.abs(c0), aux["current"][:, 1:]
+                                   + np.where(c0 < 0, math.pi, 0.0)], axis=1)
+        return np.tile([getattr(c, "speed", 0.0), getattr(c, "direction", 0.0)], (w, 1))
 
     # ------------------------------------------------------------------ after a step
     def advance(self, aux: Aux, t: FloatArray, steps: np.ndarray, sigma1: FloatArray) -> Aux:

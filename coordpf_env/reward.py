@@ -22,7 +22,9 @@ could have cost, so ending an episode early never pays.
 | effort        | u           | (as above) |
 
 Weights come from :class:`coordpf_env.scenario.RewardWeights`; the terms sum to the
-reward.
+reward (in :data:`TERMS` order). The compiled step (``coordpf_env.step_kernel``)
+computes them per vehicle with :func:`penalty`, from the true quantities after the
+step and the clipped normalised action that led there.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import functools
 
 import numpy as np
 
-from coordpf_env.observation import Obs
+from coordpf_env.jit import equation
 from coordpf_env.paths import FloatArray
 from coordpf_env.scenario import RewardWeights
 
@@ -49,28 +51,8 @@ def max_penalty(weights: RewardWeights) -> float:
     return float(sum(dataclasses.astuple(weights)))
 
 
-def _penalty(x: FloatArray, scale: float) -> FloatArray:
+@equation
+def penalty(x: FloatArray, scale: float) -> FloatArray:
+    """p = min(sqrt(1 + (x / scale)^2) - 1, CAP) / CAP, in [0, 1] (numbers or arrays)."""
     z = x / scale
     return np.minimum(np.sqrt(1.0 + z * z) - 1.0, CAP) / CAP
-
-
-def reward_terms(obs: Obs, action: FloatArray, weights: RewardWeights,
-                 terminated: np.ndarray, steps_left: np.ndarray) -> dict[str, FloatArray]:
-    """The reward's terms, each shaped like the batch of ``obs`` (W, N).
-
-    ``obs`` holds the post-step observation quantities, ``action`` (..., 2) the
-    clipped normalised action that led there, ``terminated`` (W,) and
-    ``steps_left`` (W,) the episode's state after the step.
-    """
-    errors = {"cross_track": obs.y_e, "heading": obs.psi_e, "along_track": obs.s_e,
-              "coordination": obs.delta_s, "speed": obs.v - obs.v_d}
-    out = {k: -getattr(weights, k) * _penalty(x, SCALES[k]) for k, x in errors.items()}
-    out["effort"] = -weights.effort * 0.5 * np.sum(np.square(action), axis=-1)
-    forfeit = np.where(terminated, -max_penalty(weights) * steps_left, 0.0)
-    out["termination"] = np.broadcast_to(forfeit[:, None], np.shape(obs.y_e)).copy()
-    return out
-
-
-def total_reward(terms: dict[str, FloatArray]) -> FloatArray:
-    """Sum of the reward terms."""
-    return sum(terms.values())  # type: ignore[return-value]

@@ -16,7 +16,7 @@ import numpy as np
 
 from coordpf_env.core import FleetCore, FleetState, Frame
 from coordpf_env.paths import FloatArray
-from coordpf_env.reward import max_penalty, reward_terms, total_reward
+from coordpf_env.reward import TERMS
 from coordpf_env.scenario import Scenario
 from coordpf_env.validate import show
 
@@ -114,9 +114,12 @@ class FleetTask:
 
     def reset(self, rng: np.random.Generator) -> tuple[FleetState, Frame, np.ndarray]:
         """Fresh initial state of all worlds: (state, frame, obs)."""
-        state = self.core.initial_state(rng)
-        frame = self.core.frame(state)
-        return state, frame, self.observe(frame)
+        return self.start(self.core.initial_state(rng))
+
+    def start(self, state: FleetState) -> tuple[FleetState, Frame, np.ndarray]:
+        """(state, frame, obs) of a fresh ``state``: an episode's first observation."""
+        ev = self.core.evaluate(state, minimal=self.minimal_obs)
+        return state, ev.frame, ev.obs
 
     def step(self, state: FleetState, action: np.ndarray) -> StepResult:
         """One control period for every world under normalised ``action`` (W, N, 2).
@@ -131,16 +134,10 @@ class FleetTask:
         new = self.core.step(state, accel, yaw_rate)
         if "applied" in new.aux:  # S8c: the actuator's output is what acted
             accel, yaw_rate = self.core.scale_action(new.aux["applied"])
-        frame = self.core.frame(new)
-        terminated = self.core.terminated(new, frame)
-        truncated = self.core.truncated(new) & ~terminated
-        steps_left = np.maximum(self.scenario.max_steps - new.steps, 0)
-        terms = reward_terms(frame.obs, act, self.scenario.reward, terminated, steps_left)
-        obs = self.observe(frame)
-        reward = total_reward(terms)
-        if terminated.any():  # keep outputs finite even from a blown-up state
-            np.nan_to_num(obs, copy=False, nan=0.0)
-            worst = -max_penalty(self.scenario.reward) * (1.0 + steps_left[:, None])
-            reward = np.where(np.isfinite(reward), reward, worst)
-        return StepResult(new, frame, obs, reward, terms, terminated, truncated, clipped, act,
-                          accel, yaw_rate)
+        # the frame, termination, reward and observation in one compiled pass; a
+        # terminated world's outputs are kept finite even from a blown-up state
+        ev = self.core.evaluate(new, act, self.minimal_obs)
+        truncated = self.core.truncated(new) & ~ev.terminated
+        terms = dict(zip(TERMS, ev.terms, strict=True))
+        return StepResult(new, ev.frame, ev.obs, ev.reward, terms, ev.terminated, truncated,
+                          clipped, act, accel, yaw_rate)

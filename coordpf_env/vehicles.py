@@ -35,6 +35,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from coordpf_env import validate as V
+from coordpf_env.jit import equation
 from coordpf_env.paths import FloatArray
 from coordpf_env.validate import Number, spec, validate_fields
 
@@ -157,7 +158,11 @@ class DynamicUnicycle(VehicleModel):
     def rates(self, v: FloatArray, r: FloatArray, force: FloatArray, torque: FloatArray
               ) -> tuple[FloatArray, FloatArray]:
         """S9 / paper eq. 2: (v', r') under force F [N] and torque N [N m]."""
-        return (force - self.d_v * v) / self.mass, (torque - self.d_r * r) / self.inertia
+        return unicycle_rates(v, r, force, torque, self.mass, self.inertia, self.d_v, self.d_r)
+
+    def kernel_params(self) -> list[float]:
+        """The parameters of :func:`unicycle_rates`, in order (the compiled step's)."""
+        return [self.mass, self.inertia, self.d_v, self.d_r]
 
 
 @dataclass(frozen=True)
@@ -295,21 +300,56 @@ class AUV3DOF(VehicleModel):
     def damping(self, u: FloatArray, v: FloatArray, r: FloatArray
                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(d_u(u), d_v(v), d_r(r)): linear plus quadratic damping [N, N, N m]."""
-        return (self.d_u1 * u + self.d_u2 * np.abs(u) * u,
-                self.d_v1 * v + self.d_v2 * np.abs(v) * v,
-                self.d_r1 * r + self.d_r2 * np.abs(r) * r)
+        return (damping(u, self.d_u1, self.d_u2), damping(v, self.d_v1, self.d_v2),
+                damping(r, self.d_r1, self.d_r2))
 
     def sway_rate(self, u: FloatArray, v: FloatArray, r: FloatArray) -> FloatArray:
         """v' from the unactuated sway equation: -(m_u u r + d_v(v)) / m_v [m/s^2]."""
-        return -(self.m_u * u * r + self.d_v1 * v + self.d_v2 * np.abs(v) * v) / self.m_v
+        return sway_rate(u, v, r, self.m_u, self.m_v, self.d_v1, self.d_v2)
 
     def rates(self, u: FloatArray, v: FloatArray, r: FloatArray, force: FloatArray,
               torque: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """S9: (u', v', r') under surge force F [N] and yaw torque Gamma [N m]."""
-        d_u, _, d_r = self.damping(u, v, r)
-        u_dot = (force + self.m_v * v * r - d_u) / self.m_u
-        r_dot = (torque + (self.m_u - self.m_v) * u * v - d_r) / self.m_r
-        return u_dot, self.sway_rate(u, v, r), r_dot
+        return auv_rates(u, v, r, force, torque, *self.kernel_params())
+
+    def kernel_params(self) -> list[float]:
+        """The parameters of :func:`auv_rates`, in order (the compiled step's)."""
+        return [self.m_u, self.m_v, self.m_r, self.d_u1, self.d_u2, self.d_v1, self.d_v2,
+                self.d_r1, self.d_r2]
+
+
+# The model equations as functions of numbers or arrays: the one home of S9's rates,
+# called by the models' methods and compiled into the fused step (coordpf_env.step_kernel).
+@equation
+def unicycle_rates(v: FloatArray, r: FloatArray, force: FloatArray, torque: FloatArray,
+                   mass: float, inertia: float, d_v: float, d_r: float
+                   ) -> tuple[FloatArray, FloatArray]:
+    """S9 / paper eq. 2: (v', r') = ((F - d_v v) / m, (N - d_r r) / I)."""
+    return (force - d_v * v) / mass, (torque - d_r * r) / inertia
+
+
+@equation
+def damping(x: FloatArray, lin: float, quad: float) -> FloatArray:
+    """Linear plus quadratic damping lin x + quad |x| x."""
+    return lin * x + quad * np.abs(x) * x
+
+
+@equation
+def sway_rate(u: FloatArray, v: FloatArray, r: FloatArray, m_u: float, m_v: float,
+              d_v1: float, d_v2: float) -> FloatArray:
+    """S9: the unactuated sway equation v' = -(m_u u r + d_v(v)) / m_v."""
+    return -(m_u * u * r + d_v1 * v + d_v2 * np.abs(v) * v) / m_v
+
+
+@equation
+def auv_rates(u: FloatArray, v: FloatArray, r: FloatArray, force: FloatArray,
+              torque: FloatArray, m_u: float, m_v: float, m_r: float, d_u1: float,
+              d_u2: float, d_v1: float, d_v2: float, d_r1: float, d_r2: float
+              ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """S9: (u', v', r') of the 3-DOF manoeuvring model (:class:`AUV3DOF`)."""
+    u_dot = (force + m_v * v * r - damping(u, d_u1, d_u2)) / m_u
+    r_dot = (torque + (m_u - m_v) * u * v - damping(r, d_r1, d_r2)) / m_r
+    return u_dot, sway_rate(u, v, r, m_u, m_v, d_v1, d_v2), r_dot
 
 
 def _steady(lin: float, quad: float, force: float) -> float:

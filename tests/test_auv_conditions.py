@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from functools import partial
 
 import numpy as np
 import pytest
@@ -45,9 +44,8 @@ def test_current_adds_to_the_ground_velocity_of_the_relative_motion() -> None:
     q[PSI] = rng.uniform(-math.pi, math.pi, q[PSI].shape)
     f, n = np.full((4, 2), 4.0), np.full((4, 2), -0.5)
     assert core.realised is not None
-    with_w = core._derivative_dynamic(q, f, n, current=partial(core.realised.current,
-                                                               state.aux))
-    without = ideal._derivative_dynamic(q, f, n)
+    with_w = core.derivative(q, f, n, aux=state.aux)
+    without = ideal.derivative(q, f, n)
     r0 = 15.0 / 1.12091  # Lamb-Oseen: u(r) = G / (2 pi r) (1 - exp(-r^2/r0^2))
     gamma = 0.4 * 2 * math.pi * 15.0 / (1 - math.exp(-(15.0 / r0) ** 2))
     dx, dy = q[X] - 3.0, q[Y] + 2.0

@@ -16,6 +16,7 @@ import math
 import numpy as np
 import pytest
 
+from coordpf_env.path_kernels import node_indices
 from coordpf_env.paths import (
     RACETRACK_TRANSITION,
     Composite,
@@ -166,11 +167,11 @@ def test_node_lookup_is_the_binary_search(name: str) -> None:
     """The uniform-bin node lookup picks the node np.searchsorted picks, at and beside
     every node, and NaN arc lengths give NaN geometry (no exception, no warning)."""
     path = ROUNDING_LINES if name == "rounding_lines" else CASES[name][0]
-    nodes = path._table[:, 0]  # type: ignore[attr-defined]
+    nodes = path.kernel.td
     u = np.concatenate([nodes, np.nextafter(nodes, -np.inf)[1:], np.nextafter(nodes, np.inf),
                         np.random.default_rng(3).uniform(0.0, path.length, 5000), [path.length]])
     expected = np.clip(np.searchsorted(nodes, u, side="right") - 1, 0, len(nodes) - 1)
-    np.testing.assert_array_equal(path._node_index(u), expected)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(node_indices(path.kernel, u), expected)
     smp = path.pose(np.array([0.5, np.nan]))
     assert np.isfinite(smp.x[0]) and np.isnan(smp.x[1]) and np.isnan(smp.cos_theta[1])
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from functools import partial
 
 import numpy as np
 import pytest
@@ -89,7 +88,7 @@ def test_current_adds_to_the_ground_velocity_only() -> None:
     state = core.initial_state(np.random.default_rng(0))
     a, r = np.full((4, 3), 0.3), np.full((4, 3), -0.2)
     assert core.realised is not None
-    with_w = core.derivative(state.q, a, r, current=partial(core.realised.current, state.aux))
+    with_w = core.derivative(state.q, a, r, aux=state.aux)
     without = ideal.derivative(state.q, a, r)
     # Lamb-Oseen, written out: u(r) = G / (2 pi r) (1 - exp(-r^2 / r0^2)), peak at 1.12091 r0
     r0 = 15.0 / 1.12091

@@ -1,0 +1,236 @@
+"""coordpf beside its peers, MPE2 ``simple_spread`` and VMAS ``navigation``, in one run.
+
+Needs the ``[peers]`` extra (``pip install -e .[peers]``: mpe2, vmas; VMAS runs on
+torch). Every cell runs for ``--seconds`` of wall time per repetition; the
+repetitions of all cells are interleaved (round 1 of every cell, then round 2, ...)
+so that a machine whose speed drifts affects each cell alike, and the table shows
+medians and the ratios of the medians. All on one thread (``torch.set_num_threads(1)``,
+``OMP_NUM_THREADS=1``), random actions drawn beforehand from one seeded generator.
+
+Cells:
+
+- single world: coordpf's PettingZoo ``ParallelEnv`` (``line``, N = 3) and MPE2's
+  ``simple_spread_v4`` ParallelEnv (N = 3, continuous actions, the same episode
+  length as ours), dict in / dict out, auto-reset at episode ends: env-steps/s.
+- batched: coordpf's SB3 ``VecEnv`` (``line`` with N = 4 vehicles per world, W
+  worlds, so W * 4 slots = agents) and VMAS ``navigation`` (4 agents per env,
+  collisions off, and on: with lidar), at 4,096, 16,384 and 65,536 agents:
+  agent-steps/s. VMAS is stepped through its own ``Environment.step`` (torch
+  tensors in and out, its ``max_steps`` unset, no resets); coordpf's VecEnv resets
+  finished worlds inside the step, as SB3 requires.
+
+Usage::
+
+    python -m benchmarks.peers [--seconds 1.0] [--rounds 5] [--agents 4096 16384 65536]
+                               [--no-vmas] [--no-mpe] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from coordpf_env.env import CoordPFParallelEnv
+from coordpf_env.scenario import Scenario, get_scenario
+
+#: the single-world cell's fleet: the ``line`` preset's three vehicles
+SINGLE_N = 3
+#: vehicles per world of the batched cells (VMAS navigation's default 4 agents)
+BATCH_N = 4
+BATCH_OFFSETS = (0.0, 4.0, -4.0, 8.0)
+#: pre-drawn random actions per cell, cycled
+ACTION_BANK = 64
+
+
+def timed(step: Callable[[], None], seconds: float, warmup: int = 20) -> float:
+    """Calls of ``step`` per second over at least ``seconds`` of wall time."""
+    for _ in range(warmup):
+        step()
+    count, start = 0, time.perf_counter()
+    while True:
+        for _ in range(10):
+            step()
+        count += 10
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return count / elapsed
+
+
+def single_scenario() -> Scenario:
+    return get_scenario("line")
+
+
+def coordpf_parallel(seconds: float) -> float:
+    """coordpf ParallelEnv, ``line`` (N = 3), random actions: env-steps/s."""
+    env = CoordPFParallelEnv(single_scenario())
+    rng = np.random.default_rng(0)
+    bank = rng.uniform(-1.0, 1.0, (ACTION_BANK, SINGLE_N, 2)).astype(np.float32)
+    env.reset(seed=0)
+    agents = env.possible_agents
+    k = [0]
+
+    def step() -> None:
+        if not env.agents:
+            env.reset()
+        a = bank[k[0] % ACTION_BANK]
+        k[0] += 1
+        env.step({agents[i]: a[i] for i in range(SINGLE_N)})
+
+    return timed(step, seconds)
+
+
+def mpe_parallel(seconds: float) -> float:
+    """MPE2 ``simple_spread_v4`` ParallelEnv (N = 3, continuous), random actions."""
+    from mpe2 import simple_spread_v4
+
+    env = simple_spread_v4.parallel_env(N=SINGLE_N, continuous_actions=True,
+                                        max_cycles=single_scenario().max_steps)
+    env.reset(seed=0)
+    agents = list(env.possible_agents)
+    dim = env.action_space(agents[0]).shape[0]
+    rng = np.random.default_rng(0)
+    bank = rng.uniform(0.0, 1.0, (ACTION_BANK, SINGLE_N, dim)).astype(np.float32)
+    k = [0]
+
+    def step() -> None:
+        if not env.agents:
+            env.reset()
+        a = bank[k[0] % ACTION_BANK]
+        k[0] += 1
+        env.step({agents[i]: a[i] for i in range(SINGLE_N)})
+
+    return timed(step, seconds)
+
+
+def coordpf_vec(agents: int, seconds: float) -> float:
+    """coordpf SB3 VecEnv, ``line`` with 4 vehicles per world: agent-steps/s."""
+    from agents.vec_env import CoordPFVecEnv
+
+    sc = get_scenario("line", offsets=BATCH_OFFSETS, along_offsets=None)
+    venv = CoordPFVecEnv(sc, n_worlds=agents // BATCH_N)
+    venv.seed(0)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    bank = rng.uniform(-1.0, 1.0, (8, venv.num_envs, 2)).astype(np.float32)
+    k = [0]
+
+    def step() -> None:
+        venv.step_async(bank[k[0] % 8])
+        k[0] += 1
+        venv.step_wait()
+
+    return timed(step, seconds, warmup=5) * venv.num_envs
+
+
+def vmas_navigation(agents: int, seconds: float, collisions: bool) -> float:
+    """VMAS ``navigation`` (4 agents per env), torch on the CPU: agent-steps/s."""
+    import torch
+    import vmas
+
+    envs = agents // BATCH_N
+    env = vmas.make_env("navigation", num_envs=envs, device="cpu", continuous_actions=True,
+                        seed=0, n_agents=BATCH_N, collisions=collisions)
+    gen = torch.Generator().manual_seed(0)
+    bank = [[torch.rand((envs, 2), generator=gen) * 2.0 - 1.0 for _ in range(BATCH_N)]
+            for _ in range(8)]
+    k = [0]
+
+    def step() -> None:
+        env.step(bank[k[0] % 8])
+        k[0] += 1
+
+    return timed(step, seconds, warmup=5) * agents
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=1.0, help="wall time per cell [s]")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved repetitions")
+    parser.add_argument("--agents", type=int, nargs="+", default=[4096, 16384, 65536],
+                        help="agent counts of the batched cells (multiples of 4)")
+    parser.add_argument("--no-vmas", action="store_true", help="skip the VMAS cells")
+    parser.add_argument("--no-mpe", action="store_true", help="skip the MPE2 cell")
+    parser.add_argument("--json", help="also write the raw rates to this JSON file")
+    args = parser.parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - the VMAS cells need it
+        pass
+    for a in args.agents:
+        if a % BATCH_N:
+            parser.error(f"--agents must be multiples of {BATCH_N}, got {a}")
+    cells: dict[str, Callable[[], float]] = {
+        "coordpf ParallelEnv line N=3": lambda: coordpf_parallel(args.seconds)}
+    if not args.no_mpe:
+        cells["MPE2 simple_spread N=3"] = lambda: mpe_parallel(args.seconds)
+    for a in args.agents:
+        cells[f"coordpf VecEnv {a}"] = lambda a=a: coordpf_vec(a, args.seconds)
+        if not args.no_vmas:
+            cells[f"VMAS navigation {a}"] = lambda a=a: vmas_navigation(a, args.seconds, False)
+            cells[f"VMAS navigation+collisions {a}"] = (
+                lambda a=a: vmas_navigation(a, args.seconds, True))
+    rates: dict[str, list[float]] = {k: [] for k in cells}
+    started = time.perf_counter()
+    for r in range(args.rounds):
+        for key, cell in cells.items():
+            rates[key].append(cell())
+        print(f"round {r + 1}/{args.rounds} done ({time.perf_counter() - started:.0f} s)",
+              flush=True)
+    med = {k: float(np.median(v)) for k, v in rates.items()}
+    print(report(med, args.agents, args.rounds, args.seconds))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"rates": rates, "median": med, "machine": machine()}, fh, indent=1)
+    return 0
+
+
+def report(med: dict[str, float], agents: list[int], rounds: int, seconds: float) -> str:
+    """Markdown tables of the medians and their ratios."""
+    lines = [f"\nMedians of {rounds} interleaved rounds of >= {seconds} s per cell, one thread.\n",
+             "| single world | env-steps/s | coordpf / peer |", "|---|---|---|"]
+    ours = med["coordpf ParallelEnv line N=3"]
+    lines.append(f"| coordpf ParallelEnv `line`, N = 3 | {ours:,.0f} | |")
+    if "MPE2 simple_spread N=3" in med:
+        peer = med["MPE2 simple_spread N=3"]
+        lines.append(f"| MPE2 `simple_spread_v4`, N = 3 | {peer:,.0f} | {ours / peer:.2f}x |")
+    lines += ["", "| agents | coordpf VecEnv [agent-steps/s] | VMAS navigation | coordpf / VMAS "
+              "| VMAS navigation + collisions | coordpf / VMAS+coll. "
+              "| coordpf per-agent rate / at the smallest count |",
+              "|---|---|---|---|---|---|---|"]
+    base = med[f"coordpf VecEnv {agents[0]}"]
+    for a in agents:
+        ours = med[f"coordpf VecEnv {a}"]
+        row = [f"{a:,}", f"{ours:,.0f}"]
+        for key in (f"VMAS navigation {a}", f"VMAS navigation+collisions {a}"):
+            if key in med:
+                row += [f"{med[key]:,.0f}", f"{ours / med[key]:.2f}x"]
+            else:
+                row += ["-", "-"]
+        row.append(f"{ours / base:.2f}")
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append(f"\nmachine: {machine()}")
+    return "\n".join(lines)
+
+
+def machine() -> str:
+    from benchmarks.env_throughput import machine as describe
+
+    extra: list[str] = []
+    for mod in ("mpe2", "vmas", "torch"):
+        try:
+            extra.append(f"{mod} {__import__(mod).__version__}")
+        except (ImportError, AttributeError):
+            pass
+    return describe() + (", " + ", ".join(extra) if extra else "")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
