@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from coordpf_env import validate as V
-from coordpf_env.jit import equation
+from coordpf_env.jit import equation, where
 from coordpf_env.paths import FloatArray
 from coordpf_env.validate import Instance, Number, Optional, Vector, spec, validate_fields
 
@@ -122,9 +122,9 @@ def vortex_velocity(x: FloatArray, y: FloatArray, scale: float, a: float, rc: fl
     dx, dy = x - cx, y - cy
     r2 = dx * dx + dy * dy
     near = r2 > 1e-12 * rc * rc
-    safe = np.where(near, r2, 1.0)
+    safe = where(near, r2, 1.0)
     # u(r) / r, finite at r = 0 (the limit is scale * a / rc^2)
-    per_r = np.where(near, scale * -np.expm1(-a * safe / (rc * rc)) / safe,
+    per_r = where(near, scale * -np.expm1(-a * safe / (rc * rc)) / safe,
                      scale * a / (rc * rc))
     return -sign * per_r * dy, sign * per_r * dx
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from coordpf_env.jit import equation
+from coordpf_env.jit import equation, where
 from coordpf_env.paths import FloatArray
 
 TWO_OVER_PI = 2.0 / np.pi
@@ -40,7 +40,7 @@ def desired_speed(stretch_at_leader: ArrayLike, v1_d: ArrayLike, k_v: float, del
     ``stretch_at_leader`` is 1 - d_i kappa evaluated at sigma_1 + b_i (1 for the leader).
     """
     return (np.multiply(stretch_at_leader, v1_d)
-            + np.where(follower, TWO_OVER_PI * k_v * np.arctan(delta_s), 0.0))
+            + where(follower, TWO_OVER_PI * k_v * np.arctan(delta_s), 0.0))
 
 
 @equation
@@ -57,4 +57,4 @@ def desired_speed_rate(d: ArrayLike, dkappa_at_leader: ArrayLike, stretch_at_lea
           + np.multiply(stretch_at_leader, v1_d_dot))
     fb = TWO_OVER_PI * k_v * (np.multiply(stretch_at_leader, v1_d) - s_dot) / (
         1.0 + np.square(delta_s))
-    return ff + np.where(follower, fb, 0.0)
+    return ff + where(follower, fb, 0.0)

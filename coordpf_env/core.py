@@ -34,6 +34,7 @@ from coordpf_env.paths import FloatArray
 from coordpf_env.realised import Aux, Measurement, RealisedConditions
 from coordpf_env.reward import SCALES, TERMS, max_penalty
 from coordpf_env.scenario import FixedStart, RandomStart, Scenario
+from coordpf_env.speed import ConstantSpeed
 from coordpf_env.validate import WORLDS_MAX, Integer, check
 from coordpf_env.vehicles import AUV3DOF, Kinematic
 
@@ -170,27 +171,22 @@ class FleetCore:
         self._no_meas = np.zeros((5, 1, 1))
         self._no_drift = np.zeros((1, 2))
         self._no_link = np.zeros((1, 1))
+        self._constant_leader: dict[int, tuple[FloatArray, FloatArray]] = {}
 
-    def _kernel_constants(self) -> SK.Fleet:
-        """The constants the compiled step reads (:class:`coordpf_env.step_kernel.Fleet`)."""
+    def _kernel_constants(self) -> tuple[np.ndarray, np.ndarray]:
+        """(fs, veh): the constants the compiled step reads (``step_kernel.fleet_arrays``)."""
         sc = self.scenario
         model = (SK.KINEMATIC if self.kinematic else SK.AUV if isinstance(self.vehicle, AUV3DOF)
                  else SK.UNICYCLE)
-        params = [0.0] if self.kinematic else self.vehicle.kernel_params()
         current = sc.conditions.current if sc.conditions is not None else None
         kind, cp = current.kernel_params() if current is not None else (0, [])
-        weights = [float(getattr(sc.reward, t)) for t in TERMS[:6]]
-        return SK.Fleet(
-            model=model, mp=np.array(params, dtype=np.float64), h=sc.dt / sc.substeps,
-            substeps=int(sc.substeps), k1=float(sc.k1), k_v=float(sc.k_v),
-            v_max=float(self.v_max), theta0=float(self.theta0), corridor=float(sc.corridor),
-            max_steps=int(sc.max_steps), d=self.d.copy(), b=self.b.copy(),
-            follower=self.follower.copy(),
-            lap=(self.lap.astype(np.float64) if self.lap is not None else np.zeros(self.n)),
-            closed=self.lap is not None, weights=np.array(weights),
-            scales=np.array([SCALES[t] for t in TERMS[:5]]),
-            max_penalty=max_penalty(sc.reward), current=int(kind),
-            cp=np.array(cp if cp else [0.0], dtype=np.float64))
+        return SK.fleet_arrays(
+            model, [] if self.kinematic else self.vehicle.kernel_params(), sc.dt / sc.substeps,
+            sc.substeps, sc.k1, sc.k_v, self.v_max, self.theta0, sc.corridor, sc.max_steps,
+            self.lap is not None, [float(getattr(sc.reward, t)) for t in TERMS[:6]],
+            [SCALES[t] for t in TERMS[:5]], max_penalty(sc.reward), kind, cp, self.d, self.b,
+            self.follower, self.lap if self.lap is not None else np.zeros(self.n),
+            self.input_max)
 
     def _speed_bounds(self) -> None:
         """The speed bounds every box is derived from (S1; S9: the model's
@@ -285,8 +281,11 @@ class FleetCore:
         drift = (self.realised.drift(aux, qq.shape[1])
                  if self.realised is not None and self.realised.current_field is not None
                  and aux is not None else self._no_drift)
-        kernel = self.kernel if drift is not self._no_drift else self.kernel._replace(current=0)
-        SK.derivative(kernel, self.path.kernel, qq, a, r, sensed is not None,
+        fs, veh = self.kernel
+        if drift is self._no_drift:  # no drift given: the field without its current
+            fs = fs.copy()
+            fs[SK.CURRENT] = 0.0
+        SK.derivative(*self.path.kernel, fs, veh, qq, a, r, sensed is not None,
                       self._measurement(sensed), drift, out)
         return out
 
@@ -328,7 +327,7 @@ class FleetCore:
                 drift = rc.drift(aux, shape[0])
         q = np.ascontiguousarray(state.q)
         out = np.empty_like(q)
-        SK.integrate(self.kernel, self.path.kernel, q, a, r, sensed is not None,
+        SK.integrate(*self.path.kernel, *self.kernel, q, a, r, sensed is not None,
                      self._measurement(sensed), drift, out)
         t, steps = state.t + self.scenario.dt, state.steps + 1
         if rc is not None:
@@ -372,11 +371,7 @@ class FleetCore:
         """
         q = np.ascontiguousarray(state.q)
         w, n = q.shape[1], q.shape[2]
-        t = state.t[:, None]  # (W, 1): the leader's desired speed v_1^d(t) and its rate (S4)
-        v1 = np.ascontiguousarray(np.broadcast_to(self.leader_speed.value(t), (w, 1))[:, 0],
-                                  dtype=np.float64)
-        v1_dot = np.ascontiguousarray(np.broadcast_to(self.leader_speed.rate(t), (w, 1))[:, 0],
-                                      dtype=np.float64)
+        v1, v1_dot = self._leader(state.t)  # the leader's desired speed and its rate (S4)
         rc = self.realised
         sensed = linked = False
         meas, sigma_hat, aoi = self._no_meas, self._no_link, self._no_link
@@ -398,9 +393,28 @@ class FleetCore:
         rewarded = action is not None
         act = (np.ascontiguousarray(action, dtype=np.float64) if rewarded
                else self._no_meas.reshape(1, 1, 5)[:, :, :2])
-        SK.evaluate(self.kernel, self.path.kernel, q, state.steps, v1, v1_dot, sensed, meas,
+        SK.evaluate(*self.path.kernel, *self.kernel, q, state.steps, v1, v1_dot, sensed, meas,
                     linked, sigma_hat, aoi, act, rewarded, layout, low, high, truth, measured,
                     extra, terms, reward, terminated, obs)
+        return Evaluation(self._frame(truth, measured, extra), obs, terms, reward, terminated)
+
+    def _leader(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """v_1^d(t) and its rate at times ``t`` (W,), as contiguous (W,) arrays (S4)."""
+        w = t.shape[0]
+        cached = self._constant_leader.get(w)
+        if cached is not None:
+            return cached
+        tt = t[:, None]
+        v1 = np.ascontiguousarray(np.broadcast_to(self.leader_speed.value(tt), (w, 1))[:, 0],
+                                  dtype=np.float64)
+        v1_dot = np.ascontiguousarray(np.broadcast_to(self.leader_speed.rate(tt), (w, 1))[:, 0],
+                                      dtype=np.float64)
+        if isinstance(self.leader_speed, ConstantSpeed):
+            self._constant_leader[w] = (v1, v1_dot)
+        return v1, v1_dot
+
+    def _frame(self, truth: FloatArray, measured: FloatArray, extra: FloatArray) -> Frame:
+        """The :class:`Frame` views of the kernels' quantity and extra rows."""
         fields = {name: truth[QUANTITY_ROW[name]] for name in self.vehicle.obs_fields}
         true_obs = Obs(*truth[:len(OBS_NAMES)], **fields)
         if measured is truth:
@@ -409,9 +423,41 @@ class FleetCore:
             seen = Obs(*measured[:len(OBS_NAMES)], **fields,
                        **({"aoi": measured[QUANTITY_ROW["aoi"]]} if "aoi" in self.extras
                           else {}))
-        frame = Frame(true_obs, extra[0], extra[1], extra[2], extra[3], extra[4], seen,
-                      extra[5])
-        return Evaluation(frame, obs, terms, reward, terminated)
+        return Frame(true_obs, extra[0], extra[1], extra[2], extra[3], extra[4], seen,
+                     extra[5])
+
+    def advance(self, state: FleetState, action: FloatArray, minimal: bool = False
+                ) -> tuple[FleetState, Evaluation, FloatArray, FloatArray, FloatArray,
+                           np.ndarray]:
+        """One task step of the ideal world (no S8 conditions) in one compiled call
+        (:func:`coordpf_env.step_kernel.advance`): the normalised ``action`` (W, N, 2)
+        clipped, scaled, integrated (:meth:`step`), and the new state evaluated
+        (:meth:`evaluate`).
+
+        Returns (new state, its evaluation, the clipped action (W, N, 2), the physical
+        commands (W, N) x 2, the count of clipped components (W, N)).
+        """
+        assert self.realised is None, "advance() is the ideal world's step"
+        q = np.ascontiguousarray(state.q)
+        w, n = q.shape[1], q.shape[2]
+        t, steps = state.t + self.scenario.dt, state.steps + 1
+        v1, v1_dot = self._leader(t)
+        layout, low, high = self._layouts[minimal]
+        act = np.empty((w, n, 2))
+        a, r = np.empty((w, n)), np.empty((w, n))
+        clipped = np.empty((w, n), dtype=np.int64)
+        out = np.empty_like(q)
+        truth = np.empty((SK.QUANTITIES, w, n))
+        extra = np.empty((SK.EXTRA_ROWS, w, n))
+        terms = np.empty((len(TERMS), w, n))
+        reward = np.empty((w, n))
+        terminated = np.empty(w, dtype=np.bool_)
+        obs = np.empty((w, n, layout.shape[0]), dtype=np.float32)
+        SK.advance(*self.path.kernel, *self.kernel, q, steps,
+                   np.ascontiguousarray(action, dtype=np.float64), v1, v1_dot, layout, low,
+                   high, act, a, r, clipped, out, truth, extra, terms, reward, terminated, obs)
+        ev = Evaluation(self._frame(truth, truth, extra), obs, terms, reward, terminated)
+        return FleetState(out, t, steps, state.aux), ev, act, a, r, clipped
 
     def formation_error(self, state: FleetState, frame: Frame) -> FloatArray:
         """S7 geometric formation error (W, N) [m] of the state ``frame`` was computed from

@@ -201,6 +201,9 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
             if agent not in self._index:
                 raise ValueError(f"actions has unknown agent id {agent!r}; agents are "
                                  f"{self.possible_agents}")
+        fast = self._fast_actions(actions)
+        if fast is not None:
+            return fast
         out = np.zeros((1, len(self.possible_agents), ACTION_DIM))
         for agent in self.agents:
             if agent not in actions:
@@ -209,6 +212,22 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
             out[0, self._index[agent]] = check_action(actions[agent], f"action for {agent}",
                                                       (ACTION_DIM,))
         return out
+
+    def _fast_actions(self, actions: Mapping[str, Any]) -> np.ndarray | None:
+        """The (1, N, 2) action array when every agent is live and has a finite float
+        numpy array of shape (2,) (what policies return); None sends the call to the
+        checks of :meth:`_action_array`, which name what is wrong."""
+        agents = self.agents
+        if len(actions) != len(agents) or len(agents) != len(self.possible_agents):
+            return None
+        rows = []
+        for agent in agents:
+            a = actions.get(agent)
+            if type(a) is not np.ndarray or a.shape != (ACTION_DIM,) or a.dtype.kind != "f":
+                return None
+            rows.append(a)
+        out = np.array(rows, dtype=np.float64)[None]
+        return out if np.isfinite(out).all() else None
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[
             dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
@@ -234,19 +253,19 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
     def _infos(self, state: FleetState, frame: Frame, terms: Mapping[str, np.ndarray] | None,
                clipped: np.ndarray) -> dict[str, dict[str, Any]]:
         """Per-agent infos, the same keys at reset (``terms`` None: zeros) and every step."""
-        err = self.task.core.formation_error(state, frame)[0]
         n = len(self.possible_agents)
         rewards = reward_infos(None if terms is None else {k: v[0] for k, v in terms.items()},
                                (n,))
         cond = condition_infos(self.task.core, state)  # S8: realised conditions
-        return {a: add_detail({"delta_s": float(frame.obs.delta_s[0, i]),
-                               "formation_error": float(err[i]),
-                               "clipped_actions": int(clipped[i]),
-                               "clipped_actions_total": int(self._clipped_total[i]),
-                               **{k: float(v[i]) for k, v in rewards.items()},
-                               **{k: v[0, i].item() for k, v in cond.items()}},
-                              self.info_detail)
-                for i, a in enumerate(self.possible_agents)}
+        # one list per key (tolist() gives Python numbers), then a dict per agent
+        keys = ["delta_s", "formation_error", "clipped_actions", "clipped_actions_total",
+                *rewards, *cond]
+        cols = [frame.obs.delta_s[0].tolist(),
+                self.task.core.formation_error(state, frame)[0].tolist(),
+                np.asarray(clipped, dtype=np.int64).tolist(), self._clipped_total.tolist(),
+                *(v.tolist() for v in rewards.values()), *(v[0].tolist() for v in cond.values())]
+        return {a: add_detail(dict(zip(keys, row, strict=True)), self.info_detail)
+                for a, row in zip(self.possible_agents, zip(*cols, strict=True), strict=True)}
 
     def follow(self, res: StepResult) -> None:
         """Adopt a task step of this env's world as the env's new state (redraws "human").

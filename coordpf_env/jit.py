@@ -12,6 +12,10 @@
   equation does on arrays.
 - no ``fastmath``: IEEE semantics, no reassociation, so the compiled arithmetic is
   the written arithmetic (the numerical contract of ``tests/test_compiled_step.py``).
+- ``_nrt=False``: numba's reference counting is off. The kernels allocate nothing (the
+  caller passes every output array), and with counting on every call of a helper that
+  takes arrays costs two atomic operations per array (~30 ns here, more than a path
+  look-up).
 
 Shared equations are plain functions written with arithmetic and numpy ufuncs only,
 marked :func:`equation` in the module that owns them: numpy callers pass arrays, the
@@ -30,21 +34,29 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import numba
+import numpy as np
+from numba.extending import overload
 
 F = TypeVar("F", bound=Callable[..., Any])
-_PACKAGE = pathlib.Path(__file__).resolve().parent
+#: the package whose sources the kernels are compiled from
+PACKAGE = pathlib.Path(__file__).resolve().parent
+
+
+def source_digest(directory: pathlib.Path) -> str:
+    """A digest of the ``*.py`` files of ``directory`` (names and bytes) and numba's version."""
+    digest = hashlib.sha256(numba.__version__.encode())
+    for path in sorted(directory.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def _cache_dir() -> str | None:
     """A writable cache directory for this source version, or None (no disk cache)."""
-    digest = hashlib.sha256(numba.__version__.encode())
-    for path in sorted(_PACKAGE.glob("*.py")):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
     parent = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
         "coordpf")
-    target = os.path.join(parent, f"numba-{digest.hexdigest()[:16]}")
+    target = os.path.join(parent, f"numba-{source_digest(PACKAGE)}")
     try:
         os.makedirs(target, exist_ok=True)
     except OSError:
@@ -57,12 +69,26 @@ CACHE_DIR = _cache_dir()
 if CACHE_DIR is not None:
     numba.config.CACHE_DIR = CACHE_DIR  # read when a cached function is declared
 OPTIONS: dict[str, Any] = {"cache": CACHE_DIR is not None, "error_model": "numpy",
-                           "nogil": True}
+                           "nogil": True, "_nrt": False}
 
 
 def njit(fn: F) -> F:
-    """``numba.njit`` with :data:`OPTIONS` (a kernel or a compiled helper)."""
+    """``numba.njit`` with :data:`OPTIONS`: a kernel, or a helper called by kernels."""
     return numba.njit(**OPTIONS)(fn)  # type: ignore[no-any-return]
+
+
+def where(condition: Any, a: Any, b: Any) -> Any:
+    """``np.where`` for shared equations: on arrays it is ``np.where``; compiled, on
+    numbers, ``a if condition else b`` (numba's ``np.where`` of numbers allocates a 0-d
+    array per call)."""
+    return np.where(condition, a, b)
+
+
+@overload(where)
+def _where_compiled(condition: Any, a: Any, b: Any) -> Any:
+    def impl(condition: Any, a: Any, b: Any) -> Any:  # pragma: no cover - compiled
+        return a if condition else b
+    return impl
 
 
 def equation(fn: F) -> F:

@@ -10,7 +10,11 @@ geometry is written once. Conventions (``coordpf_env.paths``): true arc length s
 paths wrap, periodic ones repeat with a shift, open ones continue straight along their
 end tangents; a NaN arc length gives NaN everywhere.
 
-Kinds and their arrays (``fp`` the float parameters; unused arrays are 1-element):
+A kernel is two flat arrays, ``pf`` (float64: the :data:`HEADER` parameters ``fp``,
+then the tables) and ``pi`` (int64: the kind, the tables' offsets and shapes, then
+the integer table): the compiled geometry is called with two arrays and scalars only,
+which keeps each call cheap (numba passes every array as a struct and counts its
+references). Kinds and their tables (``fp`` the parameters):
 
 - ``LINE``: fp = (x0, y0, heading, cos, sin).
 - ``CIRCLE``: fp = (cx, cy, radius, direction +-1, start angle, direction / radius).
@@ -44,30 +48,50 @@ TWO_PI = 2.0 * math.pi
 
 
 class PathKernel(NamedTuple):
-    """A path reduced to arrays for the compiled geometry (module docstring)."""
+    """A path reduced to two flat arrays for the compiled geometry (module docstring)."""
 
-    kind: int
-    fp: np.ndarray  # float64 (P,)
-    ta: np.ndarray  # float64 2-D
-    tb: np.ndarray  # float64 3-D
-    tc: np.ndarray  # float64 1-D
-    td: np.ndarray  # float64 1-D
-    ie: np.ndarray  # int64 1-D
+    pf: np.ndarray  # float64: HEADER parameters, then the tables ta, tb, tc, td
+    pi: np.ndarray  # int64: kind, offsets and shapes (see _I_*), then the table ie
+
+    @property
+    def kind(self) -> int:
+        return int(self.pi[0])
+
+    @property
+    def fp(self) -> np.ndarray:
+        return self.pf[:HEADER]
+
+    @property
+    def td(self) -> np.ndarray:
+        """The 1-D table ``td`` (a composite's node arc lengths, a spline's knots)."""
+        return self.pf[self.pi[_I_TD]:self.pi[_I_TD] + self.pi[_I_NTD]]
+
+
+#: length of the parameter header of ``pf``
+HEADER = 24
+# positions in ``pi``: kind; ta (offset, rows, columns); tb (offset, dims 1 and 2); tc
+# (offset); td (offset, length); ie (count), whose values start at _I_IE
+_I_TA, _I_TA_ROWS, _I_TA_COLS, _I_TB, _I_TB1, _I_TB2, _I_TC, _I_TD, _I_NTD, _I_NIE = range(1, 11)
+_I_IE = 11
 
 
 def path_kernel(kind: int, fp: list[float] | np.ndarray, ta: np.ndarray | None = None,
                 tb: np.ndarray | None = None, tc: np.ndarray | None = None,
                 td: np.ndarray | None = None, ie: np.ndarray | None = None) -> PathKernel:
-    """A :class:`PathKernel` with contiguous arrays of the kernel's dtypes (1-element
-    placeholders for the unused ones, so every kind compiles to one signature)."""
-    def f(a: np.ndarray | None, ndim: int) -> np.ndarray:
-        if a is None:
-            return np.zeros((1,) * ndim)
-        return np.ascontiguousarray(a, dtype=np.float64)
-    idx = (np.zeros(1, dtype=np.int64) if ie is None
-           else np.ascontiguousarray(ie, dtype=np.int64))
-    return PathKernel(kind, np.ascontiguousarray(fp, dtype=np.float64), f(ta, 2), f(tb, 3),
-                      f(tc, 1), f(td, 1), idx)
+    """The flat :class:`PathKernel` of a kind, its parameters and its tables."""
+    head = np.zeros(HEADER)
+    head[:len(fp)] = fp
+    ta = np.zeros((1, 1)) if ta is None else np.asarray(ta, dtype=np.float64)
+    tb = np.zeros((1, 1, 1)) if tb is None else np.asarray(tb, dtype=np.float64)
+    tc = np.zeros(1) if tc is None else np.asarray(tc, dtype=np.float64)
+    td = np.zeros(1) if td is None else np.asarray(td, dtype=np.float64)
+    ie = np.zeros(1, dtype=np.int64) if ie is None else np.asarray(ie, dtype=np.int64)
+    parts = [head, ta.ravel(), tb.ravel(), tc.ravel(), td.ravel()]
+    offsets = np.cumsum([0] + [len(a) for a in parts])
+    pi = np.concatenate([[kind, offsets[1], ta.shape[0], ta.shape[1], offsets[2], tb.shape[1],
+                          tb.shape[2], offsets[3], offsets[4], len(td), len(ie)], ie])
+    return PathKernel(np.ascontiguousarray(np.concatenate(parts)),
+                      np.ascontiguousarray(pi, dtype=np.int64))
 
 
 @njit
@@ -77,76 +101,86 @@ def wrap_angle(a: float) -> float:
 
 
 @njit
-def curve(fp: np.ndarray, tb: np.ndarray, td: np.ndarray, t: float
+def _search_right(pf: np.ndarray, off: int, n: int, u: float) -> int:
+    """np.searchsorted(pf[off:off + n], u, side="right") (binary search)."""
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if pf[off + mid] <= u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit
+def curve(pf: np.ndarray, pi: np.ndarray, t: float
           ) -> tuple[float, float, float, float, float, float, float, float]:
-    """A parametric curve and its first three t-derivatives at t:
-    (x, y, x', y', x'', y'', x''', y''')."""
-    kind = int(fp[8])
+    """A parametric curve and its first three t-derivatives at t: (x, y, x', y', x'', y'', x''', y''')."""
+    kind = int(pf[8])
     p = CURVE_PARAMS
     if kind == SINUSOID:  # local (t, A sin wt), rotated by the heading, shifted
-        w, ox, oy, c, s = fp[p], fp[p + 1], fp[p + 2], fp[p + 3], fp[p + 4]
-        a, aw, aww, awww = fp[p + 5], fp[p + 6], fp[p + 7], fp[p + 8]
+        w, ox, oy, c, s = pf[p], pf[p + 1], pf[p + 2], pf[p + 3], pf[p + 4]
+        a, aw, aww, awww = pf[p + 5], pf[p + 6], pf[p + 7], pf[p + 8]
         sw, cw = math.sin(w * t), math.cos(w * t)
         ly, ldy = a * sw, aw * cw
         lddy, ldddy = aww * sw, awww * cw
         return (ox + c * t - s * ly, oy + s * t + c * ly, c - s * ldy, s + c * ldy,
                 -s * lddy, c * lddy, -s * ldddy, c * ldddy)
     if kind == LEMNISCATE:  # Gerono: (cx + a cos t, cy + b sin t cos t)
-        a, b, cx, cy = fp[p], fp[p + 1], fp[p + 2], fp[p + 3]
+        a, b, cx, cy = pf[p], pf[p + 1], pf[p + 2], pf[p + 3]
         ct, st = math.cos(t), math.sin(t)
         c2, s2 = math.cos(2 * t), math.sin(2 * t)
         return (cx + a * ct, cy + 0.5 * b * s2, -a * st, b * c2, -a * ct, -2 * b * s2,
                 a * st, -4 * b * c2)
-    # SPLINE: cubic pieces a + b u + c u^2 + d u^3 between knots td
-    seg = np.searchsorted(td, t, side="right") - 1
-    seg = min(max(seg, 0), td.shape[0] - 2)
-    u = t - td[seg]
-    out = np.empty(8)
-    for k in range(2):
-        a, b, c, d = tb[k, seg, 0], tb[k, seg, 1], tb[k, seg, 2], tb[k, seg, 3]
-        out[k] = a + u * (b + u * (c + u * d))
-        out[2 + k] = b + u * (2 * c + 3 * d * u)
-        out[4 + k] = 2 * c + 6 * d * u
-        out[6 + k] = 6 * d
-    return out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7]
+    # SPLINE: cubic pieces a + b u + c u^2 + d u^3 between the knots td
+    off, n = pi[_I_TD], pi[_I_NTD]
+    seg = min(max(_search_right(pf, off, n, t) - 1, 0), n - 2)
+    u = t - pf[off + seg]
+    segs = pi[_I_TB1]
+    bx = pi[_I_TB] + seg * 4
+    by = pi[_I_TB] + (segs + seg) * 4
+    a, b, c, d = pf[bx], pf[bx + 1], pf[bx + 2], pf[bx + 3]
+    ea, eb, ec, ed = pf[by], pf[by + 1], pf[by + 2], pf[by + 3]
+    return (a + u * (b + u * (c + u * d)), ea + u * (eb + u * (ec + u * ed)),
+            b + u * (2 * c + 3 * d * u), eb + u * (2 * ec + 3 * ed * u),
+            2 * c + 6 * d * u, 2 * ec + 6 * ed * u, 6 * d, 6 * ed)
 
 
 @njit
-def node_below(fp: np.ndarray, ta: np.ndarray, tc: np.ndarray, td: np.ndarray,
-               ie: np.ndarray, u: float) -> int:
+def node_below(pf: np.ndarray, pi: np.ndarray, u: float) -> int:
     """Index of a composite's last node at or below u in [0, length] (not NaN)."""
-    if fp[3] != 0.0:  # uniform bins: the node below u is within one of the bin's
-        b = min(max(int(u * fp[4]), 0), ie.shape[0] - 1)
-        j = ie[b]
-        if u >= tc[j]:
+    rows, cols, ta = pi[_I_TA_ROWS], pi[_I_TA_COLS], pi[_I_TA]
+    if pf[3] != 0.0:  # uniform bins: the node below u is within one of the bin's
+        b = min(max(int(u * pf[4]), 0), pi[_I_NIE] - 1)
+        j = pi[_I_IE + b]
+        if u >= pf[pi[_I_TC] + j]:  # the next node's sigma
             j += 1
-        if u < ta[j, 0]:
+        if u < pf[ta + j * cols]:
             j -= 1
         return j
-    return min(max(np.searchsorted(td, u, side="right") - 1, 0), ta.shape[0] - 1)
+    return min(max(_search_right(pf, pi[_I_TD], pi[_I_NTD], u) - 1, 0), rows - 1)
 
 
 @njit
-def _node_indices(fp: np.ndarray, ta: np.ndarray, tc: np.ndarray, td: np.ndarray,
-                  ie: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+def _node_indices(pf: np.ndarray, pi: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
     for i in range(u.shape[0]):
-        out[i] = node_below(fp, ta, tc, td, ie, u[i])
+        out[i] = node_below(pf, pi, u[i])
 
 
 def node_indices(kernel: PathKernel, u: np.ndarray) -> np.ndarray:
     """:func:`node_below` of a composite path at each of ``u`` (1-D, in [0, length])."""
     uu = np.ascontiguousarray(u, dtype=np.float64)
     out = np.empty(uu.size, dtype=np.int64)
-    _node_indices(kernel.fp, kernel.ta, kernel.tc, kernel.td, kernel.ie, uu, out)
+    _node_indices(kernel.pf, kernel.pi, uu, out)
     return out
 
 
 @njit
-def _composite(fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
-               td: np.ndarray, ie: np.ndarray, s: float
+def _composite(pf: np.ndarray, pi: np.ndarray, s: float
                ) -> tuple[float, float, float, float, float, float, float]:
-    length = fp[1]
-    if fp[0] != 0.0:  # closed: wrap
+    length = pf[1]
+    if pf[0] != 0.0:  # closed: wrap
         laps = math.floor(s / length)
         u = s - laps * length
         extra = 0.0
@@ -154,10 +188,11 @@ def _composite(fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
         laps = 0.0
         u = min(max(s, 0.0), length)
         extra = s - u
-    j = node_below(fp, ta, tc, td, ie, u)
-    x0, y0, th0, kap, g, c0, s0n = ta[j, 1], ta[j, 2], ta[j, 3], ta[j, 4], ta[j, 5], \
-        ta[j, 6], ta[j, 7]
-    du = u - ta[j, 0]
+    j = node_below(pf, pi, u)
+    r = pi[_I_TA] + j * pi[_I_TA_COLS]  # the node's row: sigma, x, y, theta, kappa, g, cos, sin
+    x0, y0, th0, kap, g, c0, s0n = (pf[r + 1], pf[r + 2], pf[r + 3], pf[r + 4], pf[r + 5],
+                                    pf[r + 6], pf[r + 7])
+    du = u - pf[r]
     th = th0 + du * (kap + (0.5 * g) * du)
     ct, st = math.cos(th), math.sin(th)
     if kap == 0.0:
@@ -165,36 +200,39 @@ def _composite(fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
     else:
         x, y = x0 + (st - s0n) / kap, y0 - (ct - c0) / kap
     if g != 0.0:  # clothoid: Taylor polynomial from the node below (paths.Composite)
-        deg = tb.shape[2]
-        px, py = tb[j, 0, deg - 1], tb[j, 1, deg - 1]
+        deg = pi[_I_TB2]
+        bx = pi[_I_TB] + j * 2 * deg
+        by = bx + deg
+        px, py = pf[bx + deg - 1], pf[by + deg - 1]
         for k in range(deg - 2, -1, -1):
-            px = px * du + tb[j, 0, k]
-            py = py * du + tb[j, 1, k]
+            px = px * du + pf[bx + k]
+            py = py * du + pf[by + k]
         x, y = x0 + px * du, y0 + py * du
         kap = kap + g * du
     dkappa = g
     if extra != 0.0:
         kap, dkappa = 0.0, 0.0
     x, y = x + extra * ct, y + extra * st
-    return x, y, th + laps * fp[2], ct, st, kap, dkappa
+    return x, y, th + laps * pf[2], ct, st, kap, dkappa
 
 
 @njit
-def hermite(ta: np.ndarray, h: float, n: int, u: float) -> float:
-    """t(sigma) of a parametric path: its cubic Hermite table ``ta`` on the uniform grid
-    of spacing h (n intervals), at u in [0, length]."""
+def hermite(pf: np.ndarray, pi: np.ndarray, u: float) -> float:
+    """t(sigma) of a parametric path: its cubic Hermite table (ta) on the uniform grid
+    of spacing h = pf[2] (n = pf[3] intervals), at u in [0, length]."""
+    h, n = pf[2], int(pf[3])
     pos = u * (1.0 / h)
     j = min(max(int(pos), 0), n - 1)
     tau = pos - j
-    return ta[j, 0] + tau * (ta[j, 1] + tau * (ta[j, 2] + tau * ta[j, 3]))
+    r = pi[_I_TA] + 4 * j
+    return pf[r] + tau * (pf[r + 1] + tau * (pf[r + 2] + tau * pf[r + 3]))
 
 
 @njit
-def _parametric(fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
-                td: np.ndarray, s: float, full: bool
+def _parametric(pf: np.ndarray, pi: np.ndarray, s: float, full: bool
                 ) -> tuple[float, float, float, float, float, float, float]:
-    length, h, n = fp[1], fp[2], int(fp[3])
-    periodic = fp[0] != 0.0
+    length, h, n = pf[1], pf[2], int(pf[3])
+    periodic = pf[0] != 0.0
     if periodic:
         laps = math.floor(s / length)
         u = s - laps * length
@@ -203,8 +241,8 @@ def _parametric(fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
         laps = 0.0
         u = min(max(s, 0.0), length)
         extra = s - u
-    t = hermite(ta, h, n, u)
-    x, y, dx, dy, ddx, ddy, dddx, dddy = curve(fp, tb, td, t)
+    t = hermite(pf, pi, u)
+    x, y, dx, dy, ddx, ddy, dddx, dddy = curve(pf, pi, t)
     speed2 = dx * dx + dy * dy
     inv = 1.0 / math.sqrt(speed2)
     ct, st = dx * inv, dy * inv
@@ -214,12 +252,12 @@ def _parametric(fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
     if full:
         dot = dx * ddx + dy * ddy
         dkappa = ((dx * dddy - dy * dddx) * speed2 - 3.0 * cross * dot) * (inv ** 6)
-        th_node = tc[min(max(int(u / h), 0), n)]
+        th_node = pf[pi[_I_TC] + min(max(int(u / h), 0), n)]
         theta = th_node + wrap_angle(math.atan2(st, ct) - th_node)
     if periodic:
-        theta = theta + laps * fp[4]
-        if fp[5] != 0.0:
-            x, y = x + laps * fp[6], y + laps * fp[7]
+        theta = theta + laps * pf[4]
+        if pf[5] != 0.0:
+            x, y = x + laps * pf[6], y + laps * pf[7]
     else:
         x, y = x + extra * ct, y + extra * st
         if extra != 0.0:
@@ -228,8 +266,7 @@ def _parametric(fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
 
 
 @njit
-def geometry(kind: int, fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
-             td: np.ndarray, ie: np.ndarray, s: float, full: bool
+def geometry(pf: np.ndarray, pi: np.ndarray, s: float, full: bool
              ) -> tuple[float, float, float, float, float, float, float]:
     """(x, y, theta, cos theta, sin theta, kappa, dkappa) at arc length ``s`` [m].
 
@@ -239,67 +276,69 @@ def geometry(kind: int, fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.n
     if s != s:  # NaN in, NaN out (a blown-up state); never an index from NaN
         nan = math.nan
         return nan, nan, nan, nan, nan, nan, nan
+    kind = pi[0]
     if kind == LINE:
-        return fp[0] + fp[3] * s, fp[1] + fp[4] * s, fp[2], fp[3], fp[4], 0.0, 0.0
+        return pf[0] + pf[3] * s, pf[1] + pf[4] * s, pf[2], pf[3], pf[4], 0.0, 0.0
     if kind == CIRCLE:
-        dirn = fp[3]
-        phi = fp[4] + fp[5] * s
+        dirn = pf[3]
+        phi = pf[4] + pf[5] * s
         cp, sp = math.cos(phi), math.sin(phi)
-        return (fp[0] + fp[2] * cp, fp[1] + fp[2] * sp, phi + dirn * (0.5 * math.pi),
-                -dirn * sp, dirn * cp, fp[5], 0.0)
+        return (pf[0] + pf[2] * cp, pf[1] + pf[2] * sp, phi + dirn * (0.5 * math.pi),
+                -dirn * sp, dirn * cp, pf[5], 0.0)
     if kind == COMPOSITE:
-        return _composite(fp, ta, tb, tc, td, ie, s)
-    return _parametric(fp, ta, tb, tc, td, s, full)
+        return _composite(pf, pi, s)
+    return _parametric(pf, pi, s, full)
 
 
 @njit
-def sample(kind: int, fp: np.ndarray, ta: np.ndarray, tb: np.ndarray, tc: np.ndarray,
-           td: np.ndarray, ie: np.ndarray, sigma: np.ndarray, full: bool,
+def sample(pf: np.ndarray, pi: np.ndarray, sigma: np.ndarray, full: bool,
            out: np.ndarray) -> None:
     """:func:`geometry` at each of ``sigma`` (flat), into ``out`` (7, len(sigma))."""
     for i in range(sigma.shape[0]):
-        g = geometry(kind, fp, ta, tb, tc, td, ie, sigma[i], full)
+        g = geometry(pf, pi, sigma[i], full)
         for k in range(7):
             out[k, i] = g[k]
 
 
 @njit
-def sample_curve(fp: np.ndarray, tb: np.ndarray, td: np.ndarray, t: np.ndarray,
-                 out: np.ndarray) -> None:
+def sample_curve(pf: np.ndarray, pi: np.ndarray, t: np.ndarray, out: np.ndarray) -> None:
     """:func:`curve` at each of ``t`` (flat), into ``out`` (8, len(t))."""
     for i in range(t.shape[0]):
-        c = curve(fp, tb, td, t[i])
+        c = curve(pf, pi, t[i])
         for k in range(8):
             out[k, i] = c[k]
 
 
+@njit
+def _sample_hermite(pf: np.ndarray, pi: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+    for i in range(u.shape[0]):
+        out[i] = hermite(pf, pi, u[i])
+
+
+def _flat(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    arr = np.asarray(x, dtype=np.float64)
+    return arr, np.ascontiguousarray(arr.reshape(-1))
+
+
 def evaluate(kernel: PathKernel, sigma: np.ndarray, full: bool = True) -> np.ndarray:
     """The 7 geometry rows at arc lengths ``sigma`` (any shape): array (7, *shape)."""
-    s = np.asarray(sigma, dtype=np.float64)
-    out = np.empty((7, s.size))
-    sample(kernel.kind, kernel.fp, kernel.ta, kernel.tb, kernel.tc, kernel.td, kernel.ie,
-           np.ascontiguousarray(s.reshape(-1)), full, out)
+    s, flat = _flat(sigma)
+    out = np.empty((7, flat.size))
+    sample(kernel.pf, kernel.pi, flat, full, out)
     return out.reshape((7, *s.shape))
 
 
-@njit
-def _sample_hermite(ta: np.ndarray, h: float, n: int, u: np.ndarray, out: np.ndarray) -> None:
-    for i in range(u.shape[0]):
-        out[i] = hermite(ta, h, n, u[i])
-
-
-def evaluate_hermite(ta: np.ndarray, h: float, n: int, u: np.ndarray) -> np.ndarray:
-    """:func:`hermite` at arc lengths ``u`` (any shape)."""
-    uu = np.asarray(u, dtype=np.float64)
-    out = np.empty(uu.size)
-    _sample_hermite(ta, float(h), int(n), np.ascontiguousarray(uu.reshape(-1)), out)
+def evaluate_hermite(kernel: PathKernel, u: np.ndarray) -> np.ndarray:
+    """:func:`hermite` of a parametric kernel at arc lengths ``u`` (any shape)."""
+    uu, flat = _flat(u)
+    out = np.empty(flat.size)
+    _sample_hermite(kernel.pf, kernel.pi, flat, out)
     return out.reshape(uu.shape)
 
 
-def evaluate_curve(fp: np.ndarray, tb: np.ndarray, td: np.ndarray, t: np.ndarray
-                   ) -> tuple[np.ndarray, ...]:
-    """:func:`curve` at parameters ``t`` (any shape): 8 arrays of that shape."""
-    tt = np.asarray(t, dtype=np.float64)
-    out = np.empty((8, tt.size))
-    sample_curve(fp, tb, td, np.ascontiguousarray(tt.reshape(-1)), out)
+def evaluate_curve(kernel: PathKernel, t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """:func:`curve` of a parametric kernel at parameters ``t`` (any shape): 8 arrays."""
+    tt, flat = _flat(t)
+    out = np.empty((8, flat.size))
+    sample_curve(kernel.pf, kernel.pi, flat, out)
     return tuple(out[k].reshape(tt.shape) for k in range(8))

@@ -534,22 +534,33 @@ class ParametricPath(Path):
     _t0: float
     _t1: float
     _periodic_shift: tuple[float, float] | None  # translation per period, None if not periodic
-    #: (fp (CURVE_PARAMS + 9,) with the curve kind at index 8, tb, td) of the compiled curve
-    _curve_spec: tuple[np.ndarray, np.ndarray, np.ndarray]
+    #: the curve's parameters (fp with its kind at index 8, tb, td) for the compiled curve
+    _curve_spec: tuple[np.ndarray, np.ndarray | None, np.ndarray | None]
 
     @staticmethod
     def _spec(kind: int, params: list[float], tb: np.ndarray | None = None,
-              td: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              td: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """A ``_curve_spec`` from the curve kind and its parameters."""
         fp = np.zeros(K.CURVE_PARAMS + 9)
         fp[8] = kind
         fp[K.CURVE_PARAMS:K.CURVE_PARAMS + len(params)] = params
-        k = K.path_kernel(kind, fp, tb=tb, td=td)
-        return k.fp, k.tb, k.td
+        return fp, tb, td
+
+    def _kernel(self, h: float = 1.0, n: int = 1, hermite: np.ndarray | None = None,
+                theta: np.ndarray | None = None, total: float = 0.0) -> K.PathKernel:
+        """The compiled kernel of the curve (and, once tabulated, of the arc-length path)."""
+        fp, tb, td = self._curve_spec
+        fp = fp.copy()
+        shift = self._periodic_shift
+        fp[:8] = [float(self.closed or shift is not None), total, h, n,
+                  self.lap_turn if theta is not None else 0.0, float(shift is not None),
+                  *(shift or (0.0, 0.0))]
+        return K.path_kernel(K.PARAMETRIC, fp, ta=hermite, tb=tb, tc=theta, td=td)
 
     def _curve(self, t: FloatArray) -> tuple[FloatArray, ...]:
         """(x, y, x', y', x'', y'', x''', y''') at parameter values t (compiled)."""
-        return K.evaluate_curve(*self._curve_spec, t)
+        return K.evaluate_curve(self._kernel(), t)
 
     def _speed(self, t: FloatArray) -> FloatArray:
         c = self._curve(t)
@@ -602,13 +613,7 @@ class ParametricPath(Path):
                 raise ValueError(f"{name}: a closed/periodic curve must turn by a multiple "
                                  f"of 2*pi per period, turns {turn:.6g} rad")
             object.__setattr__(self, "_lap_turn_value", TWO_PI * round(turn / TWO_PI))
-        fp, tb, td = self._curve_spec
-        fp = fp.copy()
-        shift = self._periodic_shift
-        fp[:8] = [float(self.closed or shift is not None), total, h, n, self.lap_turn,
-                  float(shift is not None), *(shift or (0.0, 0.0))]
-        object.__setattr__(self, "kernel", K.path_kernel(
-            K.PARAMETRIC, fp, ta=self._hermite, tb=tb, tc=theta, td=td))  # type: ignore[attr-defined]
+        object.__setattr__(self, "kernel", self._kernel(h, n, self._hermite, theta, total))  # type: ignore[attr-defined]
 
     def _invert(self, targets: FloatArray, fine: FloatArray, sig_fine: FloatArray) -> FloatArray:
         t = np.interp(targets, sig_fine, fine)
@@ -631,7 +636,8 @@ class ParametricPath(Path):
     def _t_of_sigma(self, u: FloatArray) -> FloatArray:
         """Cubic Hermite interpolation of t(sigma) on the uniform grid, u in [0, length]
         (the compiled :func:`~coordpf_env.path_kernels.hermite`)."""
-        return K.evaluate_hermite(self._hermite, self._h, self._n, u)  # type: ignore[attr-defined]
+        kernel = self._kernel(self._h, self._n, self._hermite)  # type: ignore[attr-defined]
+        return K.evaluate_hermite(kernel, u)
 
     @property
     def lap_turn(self) -> float:
