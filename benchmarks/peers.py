@@ -32,6 +32,7 @@ import json
 import os
 import time
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -167,16 +168,16 @@ def main(argv: list[str] | None = None) -> int:
     for a in args.agents:
         if a % BATCH_N:
             parser.error(f"--agents must be multiples of {BATCH_N}, got {a}")
+    sec = args.seconds
     cells: dict[str, Callable[[], float]] = {
-        "coordpf ParallelEnv line N=3": lambda: coordpf_parallel(args.seconds)}
+        "coordpf ParallelEnv line N=3": partial(coordpf_parallel, sec)}
     if not args.no_mpe:
-        cells["MPE2 simple_spread N=3"] = lambda: mpe_parallel(args.seconds)
+        cells["MPE2 simple_spread N=3"] = partial(mpe_parallel, sec)
     for a in args.agents:
-        cells[f"coordpf VecEnv {a}"] = lambda a=a: coordpf_vec(a, args.seconds)
+        cells[f"coordpf VecEnv {a}"] = partial(coordpf_vec, a, sec)
         if not args.no_vmas:
-            cells[f"VMAS navigation {a}"] = lambda a=a: vmas_navigation(a, args.seconds, False)
-            cells[f"VMAS navigation+collisions {a}"] = (
-                lambda a=a: vmas_navigation(a, args.seconds, True))
+            cells[f"VMAS navigation {a}"] = partial(vmas_navigation, a, sec, False)
+            cells[f"VMAS navigation+collisions {a}"] = partial(vmas_navigation, a, sec, True)
     rates: dict[str, list[float]] = {k: [] for k in cells}
     started = time.perf_counter()
     for r in range(args.rounds):

@@ -416,13 +416,13 @@ class FleetCore:
     def _frame(self, truth: FloatArray, measured: FloatArray, extra: FloatArray) -> Frame:
         """The :class:`Frame` views of the kernels' quantity and extra rows."""
         fields = {name: truth[QUANTITY_ROW[name]] for name in self.vehicle.obs_fields}
-        true_obs = Obs(*truth[:len(OBS_NAMES)], **fields)
+        true_obs = Obs(**dict(zip(OBS_NAMES, truth, strict=False)), **fields)
         if measured is truth:
             seen = true_obs
         else:
-            seen = Obs(*measured[:len(OBS_NAMES)], **fields,
-                       **({"aoi": measured[QUANTITY_ROW["aoi"]]} if "aoi" in self.extras
-                          else {}))
+            if "aoi" in self.extras:
+                fields["aoi"] = measured[QUANTITY_ROW["aoi"]]
+            seen = Obs(**dict(zip(OBS_NAMES, measured, strict=False)), **fields)
         return Frame(true_obs, extra[0], extra[1], extra[2], extra[3], extra[4], seen,
                      extra[5])
 

@@ -67,14 +67,14 @@ def _cache_dir() -> str | None:
 #: where the compiled kernels are cached (None: compiled in memory, each process)
 CACHE_DIR = _cache_dir()
 if CACHE_DIR is not None:
-    numba.config.CACHE_DIR = CACHE_DIR  # read when a cached function is declared
+    numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]  # read at declaration
 OPTIONS: dict[str, Any] = {"cache": CACHE_DIR is not None, "error_model": "numpy",
                            "nogil": True, "_nrt": False}
 
 
 def njit(fn: F) -> F:
     """``numba.njit`` with :data:`OPTIONS`: a kernel, or a helper called by kernels."""
-    return numba.njit(**OPTIONS)(fn)  # type: ignore[no-any-return]
+    return numba.njit(**OPTIONS)(fn)
 
 
 def where(condition: Any, a: Any, b: Any) -> Any:

@@ -116,7 +116,8 @@ def _search_right(pf: np.ndarray, off: int, n: int, u: float) -> int:
 @njit
 def curve(pf: np.ndarray, pi: np.ndarray, t: float
           ) -> tuple[float, float, float, float, float, float, float, float]:
-    """A parametric curve and its first three t-derivatives at t: (x, y, x', y', x'', y'', x''', y''')."""
+    """A parametric curve and its first three t-derivatives at t:
+    (x, y, x', y', x'', y'', x''', y''')."""
     kind = int(pf[8])
     p = CURVE_PARAMS
     if kind == SINUSOID:  # local (t, A sin wt), rotated by the heading, shifted

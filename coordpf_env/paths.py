@@ -347,7 +347,8 @@ class Composite(Path):
         bins = self._node_bins(table[:, 0], s0)
         inv_width, bin_start, bin_next = bins if bins is not None else (0.0, None, None)
         object.__setattr__(self, "kernel", K.path_kernel(
-            K.COMPOSITE, [float(self.closed), s0, self._lap_turn, float(bins is not None),
+            K.COMPOSITE, [float(self.closed), s0, self._lap_turn,  # type: ignore[attr-defined]
+                          float(bins is not None),
                           inv_width],
             ta=table, tb=np.array(poly, dtype=np.float64), tc=bin_next, td=table[:, 0],
             ie=bin_start))

@@ -248,27 +248,27 @@ def integrate(pf: np.ndarray, pi: np.ndarray, fs: np.ndarray, veh: np.ndarray,
             yr = q[5, w, i]
             sw = q[6, w, i] if rows > 6 else 0.0
             for _ in range(substeps):  # classic RK4 on the seven rows
-                k1 = dynamic_rates(pf, pi, fs, d, x, y, psi, v, sg, yr, sw, aa, rr, sensed,
+                g1 = dynamic_rates(pf, pi, fs, d, x, y, psi, v, sg, yr, sw, aa, rr, sensed,
                                    mx, my, mc, ms, mv, ws, wd)
-                k2 = dynamic_rates(pf, pi, fs, d, x + hh * k1[0], y + hh * k1[1],
-                                   psi + hh * k1[2], v + hh * k1[3], sg + hh * k1[4],
-                                   yr + hh * k1[5], sw + hh * k1[6], aa, rr, sensed,
+                g2 = dynamic_rates(pf, pi, fs, d, x + hh * g1[0], y + hh * g1[1],
+                                   psi + hh * g1[2], v + hh * g1[3], sg + hh * g1[4],
+                                   yr + hh * g1[5], sw + hh * g1[6], aa, rr, sensed,
                                    mx, my, mc, ms, mv, ws, wd)
-                k3 = dynamic_rates(pf, pi, fs, d, x + hh * k2[0], y + hh * k2[1],
-                                   psi + hh * k2[2], v + hh * k2[3], sg + hh * k2[4],
-                                   yr + hh * k2[5], sw + hh * k2[6], aa, rr, sensed,
+                g3 = dynamic_rates(pf, pi, fs, d, x + hh * g2[0], y + hh * g2[1],
+                                   psi + hh * g2[2], v + hh * g2[3], sg + hh * g2[4],
+                                   yr + hh * g2[5], sw + hh * g2[6], aa, rr, sensed,
                                    mx, my, mc, ms, mv, ws, wd)
-                k4 = dynamic_rates(pf, pi, fs, d, x + h * k3[0], y + h * k3[1],
-                                   psi + h * k3[2], v + h * k3[3], sg + h * k3[4],
-                                   yr + h * k3[5], sw + h * k3[6], aa, rr, sensed,
+                g4 = dynamic_rates(pf, pi, fs, d, x + h * g3[0], y + h * g3[1],
+                                   psi + h * g3[2], v + h * g3[3], sg + h * g3[4],
+                                   yr + h * g3[5], sw + h * g3[6], aa, rr, sensed,
                                    mx, my, mc, ms, mv, ws, wd)
-                x = x + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-                y = y + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-                psi = psi + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-                v = v + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-                sg = sg + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-                yr = yr + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-                sw = sw + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
+                x = x + h6 * (g1[0] + 2.0 * (g2[0] + g3[0]) + g4[0])
+                y = y + h6 * (g1[1] + 2.0 * (g2[1] + g3[1]) + g4[1])
+                psi = psi + h6 * (g1[2] + 2.0 * (g2[2] + g3[2]) + g4[2])
+                v = v + h6 * (g1[3] + 2.0 * (g2[3] + g3[3]) + g4[3])
+                sg = sg + h6 * (g1[4] + 2.0 * (g2[4] + g3[4]) + g4[4])
+                yr = yr + h6 * (g1[5] + 2.0 * (g2[5] + g3[5]) + g4[5])
+                sw = sw + h6 * (g1[6] + 2.0 * (g2[6] + g3[6]) + g4[6])
             out[0, w, i], out[1, w, i], out[2, w, i] = x, y, psi
             out[3, w, i], out[4, w, i], out[5, w, i] = v, sg, yr
             if rows > 6:

@@ -130,9 +130,10 @@ class FleetTask:
         if self.core.realised is None:  # the ideal world: the whole step in one compiled call
             new, ev, act, accel, yaw_rate, clipped = self.core.advance(state, action,
                                                                        self.minimal_obs)
-            return StepResult(new, ev.frame, ev.obs, ev.reward, dict(zip(TERMS, ev.terms)),
-                              ev.terminated, self.core.truncated(new) & ~ev.terminated,
-                              clipped, act, accel, yaw_rate)
+            terms = dict(zip(TERMS, ev.terms, strict=True))
+            return StepResult(new, ev.frame, ev.obs, ev.reward, terms, ev.terminated,
+                              self.core.truncated(new) & ~ev.terminated, clipped, act, accel,
+                              yaw_rate)
         act = np.asarray(action, dtype=np.float64)
         clipped = np.count_nonzero(np.abs(act) > 1.0, axis=-1)
         act = np.clip(act, -1.0, 1.0)

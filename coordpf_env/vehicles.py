@@ -92,6 +92,10 @@ class VehicleModel:
         """Physical magnitude of the two normalised action components."""
         raise NotImplementedError
 
+    def kernel_params(self) -> list[float]:
+        """The model's parameters as the compiled step reads them (none: kinematic)."""
+        return []
+
     def top_speed(self) -> float:
         """Steady forward speed at full forward input (inf for the kinematic model) [m/s]."""
         return math.inf
