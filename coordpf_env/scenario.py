@@ -489,10 +489,10 @@ _paper_harsh = _paper_with("paper_harsh", Conditions(
                                direction_std=0.3, time_constant=120.0),
     sensing=PAPER_SENSING, actuation=PAPER_ACTUATION, link=PAPER_LINK))
 
-_PRESETS = {f().name: f() for f in (_paper, _line, _circle, _sine, _figure_eight, _racetrack,
-                                     _fleet5, _waypoints, _varying_speed, _paper_current,
-                                     _paper_noisy, _paper_lag, _paper_lossy, _paper_harsh,
-                                     _paper_dynamic, _paper_auv, _auv_pipeline)}
+_PRESETS = {sc.name: sc for sc in (f() for f in (
+    _paper, _line, _circle, _sine, _figure_eight, _racetrack, _fleet5, _waypoints, _varying_speed,
+    _paper_current, _paper_noisy, _paper_lag, _paper_lossy, _paper_harsh, _paper_dynamic,
+    _paper_auv, _auv_pipeline))}  # each preset built once
 #: Named scenario presets (read-only mapping name -> Scenario).
 SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_PRESETS)
 

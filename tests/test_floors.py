@@ -19,7 +19,7 @@ def test_declared_floors_are_the_tested_ones() -> None:
     pins = re.search(r"ECO_FLOORS=\(([^)]*)\)", ci)
     assert pins, ".ci/run has no ECO_FLOORS=(...) list"
     tested = dict(re.findall(r'"([A-Za-z0-9_.-]+)==([0-9.]+)"', pins.group(1)))
-    assert set(tested) == set(declared) == {"numpy", "gymnasium", "pettingzoo"}
+    assert set(tested) == set(declared) == {"numpy", "gymnasium", "pettingzoo", "numba"}
     for name, floor in declared.items():  # ">=1.1" declared, "==1.1.0" tested: one release
         assert _release(tested[name]) == _release(floor), (name, tested[name], floor)
 

@@ -132,7 +132,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "return x - d * sin_theta, y + d * cos_theta",
            "return x + d * sin_theta, y - d * cos_theta",
            "S3 offset along the right normal (the paper's sign)"),
-    # ------------------------------------------------------------ step_kernel.py (S3 in the loop, S4, S7)
+    # ------------------------------------------------------------ step_kernel.py (S3, S4, S7)
     Mutant("core_slot_minus_b", "coordpf_env/step_kernel.py",
            "slot_sigma = sigma1 + b", "slot_sigma = sigma1 - b",
            "S4 slot at sigma_1 - b_i instead of sigma_1 + b_i"),
