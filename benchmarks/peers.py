@@ -19,10 +19,15 @@ Cells:
   tensors in and out, its ``max_steps`` unset, no resets); coordpf's VecEnv resets
   finished worlds inside the step, as SB3 requires.
 
+``--profile N`` prints instead where coordpf's batched step spends its time at N
+agents: the VecEnv step, ``FleetCore.advance``, and its two compiled passes alone
+(``step_kernel.integrate``, ``step_kernel.evaluate`` with and without the reward), in
+ns per agent-step.
+
 Usage::
 
     python -m benchmarks.peers [--seconds 1.0] [--rounds 5] [--agents 4096 16384 65536]
-                               [--no-vmas] [--no-mpe] [--json FILE]
+                               [--no-vmas] [--no-mpe] [--json FILE] [--profile N]
 """
 
 from __future__ import annotations
@@ -148,6 +153,59 @@ def vmas_navigation(agents: int, seconds: float, collisions: bool) -> float:
     return timed(step, seconds, warmup=5) * agents
 
 
+def profile(agents: int, repeats: int = 30, rounds: int = 3) -> str:
+    """Where the batched step's time goes: ns per agent-step of its parts (medians)."""
+    from agents.vec_env import CoordPFVecEnv
+    from coordpf_env import step_kernel as SK
+
+    sc = get_scenario("line", offsets=BATCH_OFFSETS, along_offsets=None)
+    w, n = agents // BATCH_N, BATCH_N
+    venv = CoordPFVecEnv(sc, n_worlds=w)
+    venv.seed(0)
+    venv.reset()
+    act = np.random.default_rng(0).uniform(-1.0, 1.0, (venv.num_envs, 2)).astype(np.float32)
+    core = venv.blocks[0].task.core
+    state = venv.blocks[0].worlds.state
+    assert state is not None
+    q, pf, pi, (fs, veh) = state.q, *core.path.kernel, core.kernel
+    a3 = act.reshape(w, n, 2).astype(np.float64)
+    v1, v1_dot = core._leader(state.t)
+    layout, low, high = core._layouts[False]
+    cmd = np.zeros((w, n))
+    out = [np.empty((SK.QUANTITIES, w, n)), np.empty((SK.EXTRA_ROWS, w, n)),
+           np.empty((7, w, n)), np.empty((w, n)), np.empty(w, dtype=np.bool_),
+           np.empty((w, n, layout.shape[0]), dtype=np.float32)]
+    q_out = np.empty_like(q)
+
+    def evaluate(rewarded: bool) -> None:
+        SK.evaluate(pf, pi, fs, veh, q, state.steps, v1, v1_dot, False, core._no_meas, False,
+                    core._no_link, core._no_link, a3, rewarded, layout, low, high, out[0],
+                    out[0], *out[1:])
+
+    parts: dict[str, Callable[[], object]] = {
+        "SB3 VecEnv step (all of it)": lambda: venv.step(act),
+        "FleetCore.advance (one compiled call + numpy around it)":
+            lambda: core.advance(state, a3),
+        "step_kernel.integrate (RK4 of every vehicle)":
+            lambda: SK.integrate(pf, pi, fs, veh, q, cmd, cmd, False, core._no_meas,
+                                 core._no_drift, q_out),
+        "step_kernel.evaluate (frame, S7 error, reward, observation)": lambda: evaluate(True),
+        "step_kernel.evaluate without the reward": lambda: evaluate(False),
+    }
+    times: dict[str, list[float]] = {k: [] for k in parts}
+    for _ in range(rounds):
+        for key, fn in parts.items():
+            fn()
+            start = time.perf_counter()
+            for _ in range(repeats):
+                fn()
+            times[key].append((time.perf_counter() - start) / repeats / agents * 1e9)
+    lines = [f"\nwhere the time goes at {agents:,} agents (`line`, {w} worlds x {n}), median of "
+             f"{rounds} rounds:\n", "| part | ns per agent-step |", "|---|---:|"]
+    lines += [f"| {k} | {np.median(v):.0f} |" for k, v in times.items()]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="wall time per cell [s]")
@@ -157,6 +215,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-vmas", action="store_true", help="skip the VMAS cells")
     parser.add_argument("--no-mpe", action="store_true", help="skip the MPE2 cell")
     parser.add_argument("--json", help="also write the raw rates to this JSON file")
+    parser.add_argument("--profile", type=int, metavar="N",
+                        help="only profile coordpf's batched step at N agents")
     args = parser.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
@@ -165,9 +225,12 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover - the VMAS cells need it
         pass
-    for a in args.agents:
-        if a % BATCH_N:
-            parser.error(f"--agents must be multiples of {BATCH_N}, got {a}")
+    for a in [*args.agents, *([args.profile] if args.profile else [])]:
+        if a % BATCH_N or a <= 0:
+            parser.error(f"agent counts must be positive multiples of {BATCH_N}, got {a}")
+    if args.profile:
+        print(profile(args.profile))
+        return 0
     sec = args.seconds
     cells: dict[str, Callable[[], float]] = {
         "coordpf ParallelEnv line N=3": partial(coordpf_parallel, sec)}

@@ -1,4 +1,4 @@
-"""The batched fleet simulator: W independent worlds of N vehicles, float64, numpy.
+"""The batched fleet simulator: W independent worlds of N vehicles, float64.
 
 State per (world, vehicle): pose (x, y, psi), speed v (S1) and the baseline arc
 length sigma of the vehicle's virtual target (S2). The core integrates sigma rather
@@ -12,10 +12,13 @@ Dynamics (one vector field for every vehicle):
 integrated by fixed-step RK4 with the command held over the control period,
 ``substeps`` sub-steps per period. Commands are clipped to the limits; v is kept in
 [0, v_max] (the acceleration is cut at a bound it pushes against). The dynamic models
-of S9 (``_step_dynamic``) have their own rates and speed bounds (:mod:`coordpf_env.vehicles`).
+of S9 have their own rates and speed bounds (:mod:`coordpf_env.vehicles`).
 
-Every method broadcasts over the leading (worlds, vehicles) shape; the single-world
-PettingZoo env, the Gymnasium adapters and the SB3 vector env are views of this.
+The per-vehicle work runs compiled (:mod:`coordpf_env.step_kernel`): this class holds
+the state, the bounds and the per-step numpy bookkeeping of the S8 conditions, and
+calls the kernels. Every method takes the leading (worlds, vehicles) shape; the
+single-world PettingZoo env, the Gymnasium adapters and the SB3 vector env are views
+of this.
 """
 
 from __future__ import annotations
