@@ -2,7 +2,8 @@
 
 Each cell runs in a fresh interpreter (``python -c``), ``--repeats`` times (median):
 
-- ``import coordpf_env`` (the registrations included);
+- ``import coordpf_env`` (the registrations included), with the kernel cache warm
+  and cold (the presets' paths call the compiled geometry while they are built);
 - first use with a cold kernel cache: a new, empty ``NUMBA_CACHE_DIR``, then a
   ParallelEnv reset and one step of ``line`` (every kernel the ideal world needs is
   compiled and written to the cache), then the same for ``paper_harsh`` (the S8
@@ -66,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
             env = {"NUMBA_CACHE_DIR": cache}
             for label, names in (("line", ["line"]), ("+ paper_harsh (S8)", ["paper_harsh"]),
                                  ("+ paper_auv (S9)", ["paper_auv"])):
-                _, first = run(FIRST_USE.format(names=names), root, env)
+                imported, first = run(FIRST_USE.format(names=names), root, env)
+                if label == "line":  # the presets' paths compile the geometry at import
+                    cells.setdefault("import coordpf_env, cold cache [s]", []).append(imported)
                 cells.setdefault(f"first step, cold cache, {label} [s]", []).append(first)
             _, warm = run(FIRST_USE.format(names=["line", "paper_harsh", "paper_auv"]), root, env)
             cells.setdefault("first steps of all three, warm cache [s]", []).append(warm)

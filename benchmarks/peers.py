@@ -40,7 +40,9 @@ from collections.abc import Callable
 from functools import partial
 
 import numpy as np
+from pettingzoo import ParallelEnv
 
+from benchmarks.env_throughput import rate
 from coordpf_env.env import CoordPFParallelEnv
 from coordpf_env.scenario import Scenario, get_scenario
 
@@ -53,31 +55,18 @@ BATCH_OFFSETS = (0.0, 4.0, -4.0, 8.0)
 ACTION_BANK = 64
 
 
-def timed(step: Callable[[], None], seconds: float, warmup: int = 20) -> float:
-    """Calls of ``step`` per second over at least ``seconds`` of wall time."""
-    for _ in range(warmup):
-        step()
-    count, start = 0, time.perf_counter()
-    while True:
-        for _ in range(10):
-            step()
-        count += 10
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            return count / elapsed
-
-
 def single_scenario() -> Scenario:
     return get_scenario("line")
 
 
-def coordpf_parallel(seconds: float) -> float:
-    """coordpf ParallelEnv, ``line`` (N = 3), random actions: env-steps/s."""
-    env = CoordPFParallelEnv(single_scenario())
-    rng = np.random.default_rng(0)
-    bank = rng.uniform(-1.0, 1.0, (ACTION_BANK, SINGLE_N, 2)).astype(np.float32)
+def parallel_rate(env: ParallelEnv, low: float, high: float, seconds: float) -> float:
+    """env-steps/s of a PettingZoo ParallelEnv (N = 3) under pre-drawn uniform actions in
+    [low, high], dict in / dict out, reset at episode ends."""
     env.reset(seed=0)
-    agents = env.possible_agents
+    agents = list(env.possible_agents)
+    dim = env.action_space(agents[0]).shape[0]
+    bank = np.random.default_rng(0).uniform(low, high, (ACTION_BANK, SINGLE_N, dim))
+    bank = bank.astype(np.float32)
     k = [0]
 
     def step() -> None:
@@ -87,7 +76,12 @@ def coordpf_parallel(seconds: float) -> float:
         k[0] += 1
         env.step({agents[i]: a[i] for i in range(SINGLE_N)})
 
-    return timed(step, seconds)
+    return rate(step, seconds)
+
+
+def coordpf_parallel(seconds: float) -> float:
+    """coordpf ParallelEnv, ``line`` (N = 3), random actions: env-steps/s."""
+    return parallel_rate(CoordPFParallelEnv(single_scenario()), -1.0, 1.0, seconds)
 
 
 def mpe_parallel(seconds: float) -> float:
@@ -96,21 +90,7 @@ def mpe_parallel(seconds: float) -> float:
 
     env = simple_spread_v4.parallel_env(N=SINGLE_N, continuous_actions=True,
                                         max_cycles=single_scenario().max_steps)
-    env.reset(seed=0)
-    agents = list(env.possible_agents)
-    dim = env.action_space(agents[0]).shape[0]
-    rng = np.random.default_rng(0)
-    bank = rng.uniform(0.0, 1.0, (ACTION_BANK, SINGLE_N, dim)).astype(np.float32)
-    k = [0]
-
-    def step() -> None:
-        if not env.agents:
-            env.reset()
-        a = bank[k[0] % ACTION_BANK]
-        k[0] += 1
-        env.step({agents[i]: a[i] for i in range(SINGLE_N)})
-
-    return timed(step, seconds)
+    return parallel_rate(env, 0.0, 1.0, seconds)
 
 
 def coordpf_vec(agents: int, seconds: float) -> float:
@@ -130,7 +110,7 @@ def coordpf_vec(agents: int, seconds: float) -> float:
         k[0] += 1
         venv.step_wait()
 
-    return timed(step, seconds, warmup=5) * venv.num_envs
+    return rate(step, seconds) * venv.num_envs
 
 
 def vmas_navigation(agents: int, seconds: float, collisions: bool) -> float:
@@ -150,7 +130,7 @@ def vmas_navigation(agents: int, seconds: float, collisions: bool) -> float:
         env.step(bank[k[0] % 8])
         k[0] += 1
 
-    return timed(step, seconds, warmup=5) * agents
+    return rate(step, seconds) * agents
 
 
 def profile(agents: int, repeats: int = 30, rounds: int = 3) -> str:

@@ -187,6 +187,15 @@ def dynamic_rates(pf: np.ndarray, pi: np.ndarray, fs: np.ndarray, d: float, x: f
 
 
 @njit
+def held(sensed: bool, meas: np.ndarray, w: int, i: int
+         ) -> tuple[float, float, float, float, float]:
+    """Vehicle i's held measurement errors (x, y, cos e_psi, sin e_psi, v) (S8b), or none."""
+    if sensed:
+        return meas[0, w, i], meas[1, w, i], meas[2, w, i], meas[3, w, i], meas[4, w, i]
+    return 0.0, 0.0, 1.0, 0.0, 0.0
+
+
+@njit
 def integrate(pf: np.ndarray, pi: np.ndarray, fs: np.ndarray, veh: np.ndarray,
               q: np.ndarray, a: np.ndarray, r: np.ndarray, sensed: bool, meas: np.ndarray,
               drift: np.ndarray, out: np.ndarray) -> None:
@@ -205,11 +214,7 @@ def integrate(pf: np.ndarray, pi: np.ndarray, fs: np.ndarray, veh: np.ndarray,
         ws, wd = (drift[w, 0], drift[w, 1]) if fs[CURRENT] != 0.0 else (0.0, 0.0)
         for i in range(n):
             d = veh[D_ROW, i]
-            mx = my = mv = ms = 0.0
-            mc = 1.0
-            if sensed:
-                mx, my, mc, ms, mv = (meas[0, w, i], meas[1, w, i], meas[2, w, i],
-                                      meas[3, w, i], meas[4, w, i])
+            mx, my, mc, ms, mv = held(sensed, meas, w, i)
             x, y, psi, v, sg = q[0, w, i], q[1, w, i], q[2, w, i], q[3, w, i], q[4, w, i]
             aa, rr = a[w, i], r[w, i]
             if model == KINEMATIC:
@@ -285,11 +290,7 @@ def derivative(pf: np.ndarray, pi: np.ndarray, fs: np.ndarray, veh: np.ndarray,
     for w in range(nw):
         ws, wd = (drift[w, 0], drift[w, 1]) if fs[CURRENT] != 0.0 else (0.0, 0.0)
         for i in range(n):
-            mx = my = mv = ms = 0.0
-            mc = 1.0
-            if sensed:
-                mx, my, mc, ms, mv = (meas[0, w, i], meas[1, w, i], meas[2, w, i],
-                                      meas[3, w, i], meas[4, w, i])
+            mx, my, mc, ms, mv = held(sensed, meas, w, i)
             x, y, psi, v, sg = q[0, w, i], q[1, w, i], q[2, w, i], q[3, w, i], q[4, w, i]
             d = veh[D_ROW, i]
             if int(fs[MODEL]) == KINEMATIC:
