@@ -162,3 +162,13 @@ def test_the_fast_action_path_keeps_the_checks() -> None:
         env.step({**good, "vehicle_1": np.array([math.nan, 0.0])})
     with pytest.raises(ValueError, match="unknown agent id 'vehicle_9'"):
         env.step({**{a: good[a] for a in env.agents[:2]}, "vehicle_9": np.zeros(2)})
+
+
+def test_the_compiled_wrap_is_onto_minus_pi_pi() -> None:
+    """path_kernels.wrap_angle (parametric headings) maps onto (-pi, pi], as wrap_to_pi."""
+    from coordpf_env.path_kernels import wrap_angle
+    from coordpf_env.paths import wrap_to_pi
+
+    for a in (-math.pi, math.pi, 3 * math.pi, -3 * math.pi, 0.1, -2.0, 7.5, -1e3):
+        assert wrap_angle(a) == pytest.approx(float(wrap_to_pi(a)), abs=1e-12)
+        assert -math.pi < wrap_angle(a) <= math.pi
