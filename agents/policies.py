@@ -16,7 +16,9 @@ here, so they accept the same names:
   :data:`SHIPPED` by name (``"residual_ppo_v1"``: residual PPO on the reference law,
   issue 14; ``"residual_ppo_v1_conditions"``: the same under the S8 current, noise and
   lag presets; ``"residual_ppo_v1_link"``: on the lossy-link layout, ``paper_lossy`` and
-  ``paper_harsh``; each folder's README gives its training command and held-out numbers).
+  ``paper_harsh``; ``"residual_ppo_v1_auv"``: on backstepping for ``paper_auv`` in a
+  0.2 m/s cross current, recurrent through its integral feature; each folder's README
+  gives its training command and held-out numbers).
 - a run folder written by ``coordpf train ppo`` or ``coordpf train sac``, or one of
   its states (``best/``, ``model/``, ``checkpoints/step_<n>/``): a
   :class:`TrainedPolicy`. In a run folder the best state by evaluation formation
@@ -71,6 +73,7 @@ SHIPPED: dict[str, FsPath] = {
     "residual_ppo_v1": PRETRAINED.parent / "residual_ppo_v1",
     "residual_ppo_v1_conditions": PRETRAINED.parent / "residual_ppo_v1_conditions",
     "residual_ppo_v1_link": PRETRAINED.parent / "residual_ppo_v1_link",
+    "residual_ppo_v1_auv": PRETRAINED.parent / "residual_ppo_v1_auv",
 }
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"

@@ -11,6 +11,14 @@ correction cannot move the equilibrium or change the linearisation of the closed
 and the reference's local exponential stability (S5) carries over. Without it the
 correction at zero error is whatever the network outputs there, a steady offset.
 
+A taper (``taper: W > 0``; null, the default: none) also closes the correction at
+*large* errors: ``g`` is multiplied by ``W^2 / (z_e^2 + W^2)``, ``z_e`` the same error
+norm without the integrals (:func:`gate_weight`). Far from the path the correction then
+fades out and the reference steers the initial transient alone (its z_e is 4-6 on
+``paper_auv``, so W = 1 leaves 3-6 % of the authority there); near it (the crab angle
+of a cross current, z_e ~ 0.35) W = 1 leaves about 90 %. The integrals stay out of
+the taper, so the correction can hold them at their clip.
+
 Both terms are normalised actions in the env's [-1, 1] box; ``learned`` is what the
 network outputs (PPO's action, clipped to the box; SAC's tanh-squashed action), so the
 correction is at most ``scale`` per component. The reference reads the same raw
@@ -131,29 +139,38 @@ def compose(reference: np.ndarray, learned: np.ndarray, scale: float,
     return np.clip(total, -1.0, 1.0).astype(np.float32)
 
 
-def gate_weight(observation: np.ndarray, names: tuple[str, ...], width: float,
-                integral: np.ndarray | None = None) -> np.ndarray:
-    """``z^2 / (z^2 + width^2)`` per row of raw observations laid out as ``names``, ``z``
-    the norm of (s_e, y_e, psi_e, delta_s, v - v_d), each over its reward scale, and of
-    the integrals ``integral`` (n, 3) over their clip, when given."""
+def gate_weight(observation: np.ndarray, names: tuple[str, ...], width: float | None,
+                integral: np.ndarray | None = None, taper: float | None = None) -> np.ndarray:
+    """``z^2 / (z^2 + width^2) * taper^2 / (z_e^2 + taper^2)`` per row of raw observations
+    laid out as ``names``: ``z_e`` the norm of (s_e, y_e, psi_e, delta_s, v - v_d), each
+    over its reward scale, ``z`` that of the same errors and of the integrals
+    ``integral`` (n, 3) over their clip, when given. ``width`` None drops the first
+    factor, ``taper`` None the second."""
     from coordpf_env.reward import SCALES
 
     obs = np.asarray(observation, dtype=np.float64)
     col = {n: i for i, n in enumerate(names)}
-    z2 = sum(np.square(obs[..., col[n]] / SCALES[term]) for n, term in GATE_ERRORS.items())
-    z2 = z2 + np.square((obs[..., col["v"]] - obs[..., col["v_d"]]) / SCALES["speed"])
-    if integral is not None:
-        z2 = z2 + np.sum(np.square(np.asarray(integral) / integral_bounds()), axis=-1)
-    return z2 / (z2 + width * width)
+    ze2 = sum(np.square(obs[..., col[n]] / SCALES[term]) for n, term in GATE_ERRORS.items())
+    ze2 = ze2 + np.square((obs[..., col["v"]] - obs[..., col["v_d"]]) / SCALES["speed"])
+    weight = np.ones(np.shape(ze2))
+    if width is not None:
+        z2 = ze2
+        if integral is not None:
+            z2 = z2 + np.sum(np.square(np.asarray(integral) / integral_bounds()), axis=-1)
+        weight = weight * z2 / (z2 + width * width)
+    if taper is not None:
+        weight = weight * taper * taper / (ze2 + taper * taper)
+    return weight
 
 
 @dataclass(frozen=True)
 class ResidualSpec:
-    """Which reference, how large a correction, its gate and the integral feature:
-    ``{"policy": "lyapunov", "scale": 0.3, "gate": null, "integral": false}``.
+    """Which reference, how large a correction, its gate, taper and the integral feature:
+    ``{"policy": "lyapunov", "scale": 0.3, "gate": null, "integral": false,
+    "taper": null}``.
 
     Raises:
-        ValueError: an unknown reference, a scale outside (0, 2], a gate that is
+        ValueError: an unknown reference, a scale outside (0, 2], a gate or taper that is
             neither null nor a number in (0, GATE_MAX] or an integral that is not a bool.
     """
 
@@ -161,6 +178,7 @@ class ResidualSpec:
     scale: float = DEFAULT_SCALE
     gate: float | None = None
     integral: bool = False
+    taper: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.policy, str) or self.policy not in REFERENCES:
@@ -171,14 +189,16 @@ class ResidualSpec:
                 or not 0.0 < s <= SCALE_MAX:
             raise ValueError(f"residual.scale must be a number in (0, {SCALE_MAX:g}], got {s!r}")
         object.__setattr__(self, "scale", float(s))
-        g = self.gate
-        if g is not None:
+        for key, what in (("gate", "no gate"), ("taper", "no taper")):
+            g = getattr(self, key)
+            if g is None:
+                continue
             if isinstance(g, bool) or not isinstance(g, int | float) or not math.isfinite(g) \
                     or not 0.0 < g <= GATE_MAX:
-                raise ValueError(f"residual.gate must be null (no gate) or a number in "
-                                 f"(0, {GATE_MAX:g}] (the gate's width in reward scales), "
+                raise ValueError(f"residual.{key} must be null ({what}) or a number in "
+                                 f"(0, {GATE_MAX:g}] (the {key}'s width in reward scales), "
                                  f"got {g!r}")
-            object.__setattr__(self, "gate", float(g))
+            object.__setattr__(self, key, float(g))
         if not isinstance(self.integral, bool):
             raise ValueError(f"residual.integral must be true or false (the running "
                              f"integrals of s_e, y_e, delta_s as extra inputs), got "
@@ -195,25 +215,27 @@ class ResidualSpec:
         if doc is None:
             return None
         if not isinstance(doc, Mapping) or "policy" not in doc \
-                or set(doc) - {"policy", "scale", "gate", "integral"}:
+                or set(doc) - {"policy", "scale", "gate", "integral", "taper"}:
             raise ValueError(f"residual must be null or an object with 'policy' (one of "
                              f"{sorted(REFERENCES)}, or null: off), optional 'scale' in "
-                             f"(0, {SCALE_MAX:g}], optional 'gate' (null or a width in "
-                             f"(0, {GATE_MAX:g}]) and optional 'integral' (true/false), "
-                             f"got {doc!r}")
+                             f"(0, {SCALE_MAX:g}], optional 'gate' and 'taper' (null or a "
+                             f"width in (0, {GATE_MAX:g}]) and optional 'integral' "
+                             f"(true/false), got {doc!r}")
         if doc["policy"] is None:
             return None
         return cls(doc["policy"], doc.get("scale", DEFAULT_SCALE), doc.get("gate"),
-                   doc.get("integral", False))
+                   doc.get("integral", False), doc.get("taper"))
 
     def to_json(self) -> dict[str, Any]:
-        """The spec as JSON (``gate`` and ``integral`` only when set, so older specs read
-        as before)."""
+        """The spec as JSON (``gate``, ``integral`` and ``taper`` only when set, so older
+        specs read as before)."""
         out: dict[str, Any] = {"policy": self.policy, "scale": self.scale}
         if self.gate is not None:
             out["gate"] = self.gate
         if self.integral:
             out["integral"] = True
+        if self.taper is not None:
+            out["taper"] = self.taper
         return out
 
     def reference(self, scenario: Scenario) -> Policy:
@@ -223,7 +245,8 @@ class ResidualSpec:
     def describe(self) -> str:
         gate = "" if self.gate is None else f", gated (width {self.gate:g})"
         integral = ", integral feature" if self.integral else ""
-        return f"residual on {self.policy}, scale {self.scale:g}{gate}{integral}"
+        taper = "" if self.taper is None else f", tapered (width {self.taper:g})"
+        return f"residual on {self.policy}, scale {self.scale:g}{gate}{taper}{integral}"
 
 
 class Residual:
@@ -245,9 +268,11 @@ class Residual:
         """The applied action for raw observations and the network's actions (and, with
         the integral feature, the rows' integrals, which the gate reads)."""
         ref, _ = self.reference.predict(observation, deterministic=True)
-        gate = None if self.spec.gate is None else gate_weight(
-            observation, self.names, self.spec.gate, integral if self.spec.integral else None)
-        return compose(ref, learned, self.spec.scale, gate)
+        spec = self.spec
+        gate = None if spec.gate is None and spec.taper is None else gate_weight(
+            observation, self.names, spec.gate, integral if spec.integral else None,
+            spec.taper)
+        return compose(ref, learned, spec.scale, gate)
 
     def integrate(self, integral: np.ndarray, observation: np.ndarray) -> np.ndarray:
         """The rows' integrals one control period later (:func:`integrate`)."""

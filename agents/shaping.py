@@ -1,4 +1,5 @@
-"""Training-side reward shaping: a precision term with a gradient at zero error.
+"""Training-side reward shaping: a precision term with a gradient at zero error, and a
+quadratic term with the evaluation's L2 weighting of large errors.
 
 The env's reward v0 (:mod:`coordpf_env.reward`) charges each error a capped
 pseudo-Huber penalty ``sqrt(1 + z^2) - 1`` (``z`` = error / scale), which is flat at
@@ -14,6 +15,17 @@ coordination, speed), whose slope at zero is ``w_k / eps``: a policy earns up to
 error. It is computed from the post-step observation (the terminal observation for a
 slot whose episode just ended), in training only: the env, its reward version and
 every evaluation metric are unchanged, and the config records it (``shaping``).
+
+The quadratic term (``quadratic: q``, default 0: off) adds, per step and agent,
+
+    quadratic = - q * sum_k w_k z_k^2      over the position terms (cross-track,
+                                            along-track, coordination)
+
+uncapped. The S7 formation RMS the policies are judged by is an L2 measure of position
+errors, dominated by the initial transient's metres, where the v0 penalty is linear
+(about ``|z|``) and then capped: a policy trained on it weighs a metre at 8 m as much
+as a metre at 1 m. The quadratic term restores the metric's weighting there and is
+negligible at small errors (``z^2``), where the precision term acts.
 """
 
 from __future__ import annotations
@@ -30,8 +42,10 @@ from coordpf_env.reward import SCALES
 #: observation entries of each shaped reward term (speed: v - v_d)
 TERM_ERRORS = {"cross_track": "y_e", "heading": "psi_e", "along_track": "s_e",
                "coordination": "delta_s"}
+#: the position terms the quadratic term charges (S7's formation error is a distance)
+QUADRATIC_TERMS = ("cross_track", "along_track", "coordination")
 #: the defaults: off
-DEFAULT = {"precision": 0.0, "eps": 0.05}
+DEFAULT = {"precision": 0.0, "eps": 0.05, "quadratic": 0.0}
 
 
 def check_shaping(doc: Any) -> dict[str, float]:
@@ -40,7 +54,7 @@ def check_shaping(doc: Any) -> dict[str, float]:
         raise ValueError(f"config shaping must be an object with keys {sorted(DEFAULT)}, "
                          f"got {doc!r}")
     out = {**DEFAULT, **doc}
-    for key, lo_open in (("precision", False), ("eps", True)):
+    for key, lo_open in (("precision", False), ("eps", True), ("quadratic", False)):
         v = out[key]
         ok = not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) \
             and (v > 0 if lo_open else v >= 0)
@@ -64,13 +78,29 @@ def precision_term(observation: np.ndarray, names: tuple[str, ...], weights: Any
     return -precision * total
 
 
-def precision_shaping(venv: Any, precision: float, eps: float) -> Any:
-    """A VecEnvWrapper adding :func:`precision_term` to each slot's reward (put above
-    VecMonitor, so the logged episode return stays the env's).
+def quadratic_term(observation: np.ndarray, names: tuple[str, ...], weights: Any,
+                   quadratic: float) -> np.ndarray:
+    """``-quadratic * sum_k w_k z_k^2`` over :data:`QUADRATIC_TERMS`, per row of raw
+    observations."""
+    obs = np.asarray(observation, dtype=np.float64)
+    col = {n: i for i, n in enumerate(names)}
+    total = np.zeros(obs.shape[:-1])
+    for term in QUADRATIC_TERMS:
+        z = obs[..., col[TERM_ERRORS[term]]] / SCALES[term]
+        total += getattr(weights, term) * z * z
+    return -quadratic * total
+
+
+def precision_shaping(venv: Any, precision: float, eps: float, quadratic: float = 0.0) -> Any:
+    """A VecEnvWrapper adding :func:`precision_term` (and :func:`quadratic_term`, when
+    ``quadratic > 0``) to each slot's reward (put above VecMonitor, so the logged episode
+    return stays the env's).
 
     Args:
         venv: a wrapped :class:`agents.vec_env.CoordPFVecEnv` (raw observations).
-        precision, eps: the term's coefficient and width (see the module docstring).
+        precision, eps: the precision term's coefficient and width (see the module
+            docstring).
+        quadratic: the quadratic term's coefficient (0: off).
     """
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
@@ -91,6 +121,9 @@ def precision_shaping(venv: Any, precision: float, eps: float) -> Any:
             for start, stop, names, weights in blocks:
                 extra[start:stop] = precision_term(post[start:stop], names, weights,
                                                    precision, eps)
+                if quadratic > 0:
+                    extra[start:stop] += quadratic_term(post[start:stop], names, weights,
+                                                        quadratic)
             return obs, (rew + extra).astype(rew.dtype), done, infos
 
     return PrecisionShaping(venv)

@@ -200,9 +200,11 @@ def check_config(cfg: Mapping[str, Any]) -> None:
     if ResidualSpec.from_json(cfg["residual"]) is not None and cfg["minimal_obs"]:
         raise ValueError("config residual needs the full observation (the reference reads "
                          "v, kappa, v_d, ...); minimal_obs must be false")
-    if check_shaping(cfg["shaping"])["precision"] > 0 and cfg["minimal_obs"]:
-        raise ValueError("config shaping.precision > 0 needs the full observation (it reads "
-                         "v - v_d); minimal_obs must be false")
+    shaping = check_shaping(cfg["shaping"])
+    for key in ("precision", "quadratic"):
+        if shaping[key] > 0 and cfg["minimal_obs"]:
+            raise ValueError(f"config shaping.{key} > 0 needs the full observation (it reads "
+                             "s_e, delta_s, v - v_d); minimal_obs must be false")
     for key in ("progress_bar", "tensorboard", "minimal_obs", "stagger"):
         if not isinstance(cfg[key], bool):
             raise ValueError(f"config {key} must be true or false, got {cfg[key]!r}")
@@ -548,8 +550,9 @@ def _read_record(run: FsPath) -> dict[str, Any]:
 # --------------------------------------------------------------------------- training
 def build_env(cfg: Mapping[str, Any]) -> Any:
     """The training env stack: native vec env, residual wrapper (when configured),
-    VecMonitor (episode stats of the env's own reward), precision shaping
-    (:mod:`agents.shaping`, when ``shaping.precision > 0``), termination penalty,
+    VecMonitor (episode stats of the env's own reward), precision and quadratic shaping
+    (:mod:`agents.shaping`, when ``shaping.precision`` or ``shaping.quadratic`` > 0),
+    termination penalty,
     VecNormalize."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -561,10 +564,11 @@ def build_env(cfg: Mapping[str, Any]) -> Any:
         venv = ResidualVecEnv(venv, spec)
     venv = VecMonitor(venv)
     shaping = check_shaping(cfg["shaping"])
-    if shaping["precision"] > 0:
+    if shaping["precision"] > 0 or shaping["quadratic"] > 0:
         from agents.shaping import precision_shaping
 
-        venv = precision_shaping(venv, shaping["precision"], shaping["eps"])
+        venv = precision_shaping(venv, shaping["precision"], shaping["eps"],
+                                 shaping["quadratic"])
     penalty = termination_penalty(cfg)
     if penalty > 0:
         venv = penalise_terminations(venv, penalty)

@@ -7,6 +7,7 @@
 #   bash agents/configs/recipes/campaign.sh conditions   # residual PPO on current + noisy + lag, seeds 0-2
 #   bash agents/configs/recipes/campaign.sh link         # residual PPO on paper_harsh + paper_lossy, seeds 0-2
 #   bash agents/configs/recipes/campaign.sh integral     # residual PPO + residual.integral, paper_auv under a current and paper_current
+#   bash agents/configs/recipes/campaign.sh auv          # residual PPO, integral + taper, paper_auv under a current, seeds 0-2
 #
 # JOBS (default 2) trainings run at a time; SEEDS (default "0 1 2") picks the seeds; OUT
 # (default runs) is the parent folder of the run folders (existing run folders are refused,
@@ -63,8 +64,13 @@ case "${1:-}" in
             run ppo --scenario paper_current --timesteps 2000000 --seed "$s" \
                 --config $R/v1_residual_current.json "${COMMON[@]}" "${INT[@]}" --out "$OUT/curint2_s$s"
         done ;;
+    auv)
+        for s in $SEEDS; do
+            run ppo --scenario paper_auv --timesteps 2000000 --seed "$s" \
+                --config $R/v1_residual_auv.json "${COMMON[@]}" --out "$OUT/auv_s$s"
+        done ;;
     *)
-        echo "usage: bash $0 nominal|current|conditions|link|integral   (env: JOBS, SEEDS, OUT)" >&2
+        echo "usage: bash $0 nominal|current|conditions|link|integral|auv   (env: JOBS, SEEDS, OUT)" >&2
         exit 2 ;;
 esac
 wait
