@@ -128,7 +128,9 @@ def parse_policy(text: str) -> PolicyEntry:
 
 def check_spec(spec: str, trust: bool = False) -> Policy:
     """Load a spec once before any job runs (the workers load it again), so a bad name,
-    a missing path or a damaged model is reported before any work; returns the policy."""
+    a missing path or a damaged model is reported before any work; returns the policy.
+    The kinematic suites check on ``line``; the dynamics suite checks each of its
+    scenarios instead (``parse_args``)."""
     return load_policy(spec, SCENARIOS["line"], trust=trust)
 
 
@@ -475,19 +477,20 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
             require(("torch", "stable_baselines3"),
                     f"policy {trained[0]!r}" + ("" if list(a.policy) else " (a default; "
                                                 "choose others with --policy)"))
+        scen = tuple(s.strip() for s in a.scenarios.split(",")) if a.scenarios else None
         for r in runs:
-            policy = check_spec(r, a.trust)
-            if isinstance(policy, PPOPolicy):
-                loaded.append(f"{r}: {policy.describe()}")
-        if a.suite == "dynamics":  # every policy must act on every vehicle model (S9)
-            suite = build_suite("dynamics", a.seed, 1, None, a.suite_version)
-            for r in runs:
+            if a.suite == "dynamics":  # every policy must act on every vehicle model (S9)
+                suite = build_suite("dynamics", a.seed, 1, scen, a.suite_version)
                 for name, sc in suite.scenarios.items():
                     try:
-                        load_for(r, sc, a.trust)
+                        policy = load_for(r, sc, a.trust)
                     except ValueError as exc:
                         raise ValueError(f"policy {r!r} cannot act on dynamics scenario "
                                          f"{name!r}: {exc}") from None
+            else:
+                policy = check_spec(r, a.trust)
+            if isinstance(policy, PPOPolicy):
+                loaded.append(f"{r}: {policy.describe()}")
     except ValueError as exc:
         if a.debug:
             raise
@@ -500,7 +503,6 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
         if a.reference != REFERENCE:
             parser.error(f"--reference {reference!r} is not one of the policies {labels}")
         reference = labels[0]
-    scen = tuple(s.strip() for s in a.scenarios.split(",")) if a.scenarios else None
     if scen is not None:
         try:
             build_suite(a.suite, a.seed, 1, scen, a.suite_version)

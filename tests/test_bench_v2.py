@@ -297,3 +297,17 @@ def test_dynamics_suite_refuses_a_policy_that_cannot_act(capsys) -> None:
     assert "policy 'ilos' cannot act on dynamics scenario 'paper_dynamic'" in err
     cfg = bs.parse_args(["--suite", "dynamics"])
     assert [e.label for e in cfg.entries] == list(bs.DYNAMICS_POLICIES)
+
+
+def test_dynamics_suite_checks_a_policy_on_its_own_scenarios(capsys) -> None:
+    """The AUV policy (13 observation columns) is checked on the chosen dynamics scenarios,
+    not on the kinematic ``line``: accepted on paper_auv@current, refused (naming the
+    scenario) where its layout does not fit."""
+    pytest.importorskip("stable_baselines3")
+    cfg = bs.parse_args(["--suite", "dynamics", "--scenarios", "paper_auv@current",
+                         "--policy", "lyapunov", "--policy", "residual_ppo_v1_auv"])
+    assert [e.label for e in cfg.entries] == ["lyapunov", "residual_ppo_v1_auv"]
+    with pytest.raises(SystemExit):
+        bs.parse_args(["--suite", "dynamics", "--policy", "residual_ppo_v1_auv"])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "cannot act on dynamics scenario 'paper_dynamic'" in err

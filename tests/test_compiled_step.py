@@ -172,3 +172,32 @@ def test_the_compiled_wrap_is_onto_minus_pi_pi() -> None:
     for a in (-math.pi, math.pi, 3 * math.pi, -3 * math.pi, 0.1, -2.0, 7.5, -1e3):
         assert wrap_angle(a) == pytest.approx(float(wrap_to_pi(a)), abs=1e-12)
         assert -math.pi < wrap_angle(a) <= math.pi
+
+
+@pytest.mark.parametrize("name", ["racetrack", "paper_harsh"])  # one-call path, general path
+def test_reward_terms_follow_the_documented_formula(name: str) -> None:
+    """The compiled reward against coordpf_env.reward's table, written out here: capped
+    pseudo-Huber penalties of the true errors (scales 2 m, 0.5 rad, 2 m, 2 m, 0.5 m/s,
+    cap 3) and the effort of the clipped action."""
+    sc = get_scenario(name)
+    task = FleetTask(sc, 2)
+    state, _, _ = task.reset(np.random.default_rng(0))
+    action = np.random.default_rng(1).uniform(-1.5, 1.5, (2, sc.n_vehicles, 2))
+    res = task.step(state, action)
+    o, w = res.frame.obs, sc.reward
+
+    def pen(x: np.ndarray, c: float) -> np.ndarray:
+        return np.minimum(np.sqrt(1.0 + (x / c) ** 2) - 1.0, 3.0) / 3.0
+
+    u = np.clip(action, -1.0, 1.0)
+    expected = {"cross_track": -w.cross_track * pen(o.y_e, 2.0),
+                "heading": -w.heading * pen(o.psi_e, 0.5),
+                "along_track": -w.along_track * pen(o.s_e, 2.0),
+                "coordination": -w.coordination * pen(o.delta_s, 2.0),
+                "speed": -w.speed * pen(o.v - o.v_d, 0.5),
+                "effort": -w.effort * 0.5 * (u[..., 0] ** 2 + u[..., 1] ** 2),
+                "termination": np.zeros_like(o.y_e)}
+    assert not res.terminated.any()
+    for key, want in expected.items():
+        np.testing.assert_allclose(res.terms[key], want, rtol=1e-12, atol=1e-15, err_msg=key)
+    np.testing.assert_allclose(res.reward, sum(expected.values()), rtol=1e-12, atol=1e-15)
