@@ -174,6 +174,7 @@ class FleetCore:
         self._no_meas = np.zeros((5, 1, 1))
         self._no_drift = np.zeros((1, 2))
         self._no_link = np.zeros((1, 1))
+        self._no_action = np.zeros((1, 1, 2))
         self._constant_leader: dict[int, tuple[FloatArray, FloatArray]] = {}
 
     def _kernel_constants(self) -> tuple[np.ndarray, np.ndarray]:
@@ -304,11 +305,6 @@ class FleetCore:
             return self._no_meas
         return np.stack([m.x, m.y, m.cos_psi, m.sin_psi, m.v])
 
-    def clip_command(self, accel: FloatArray, yaw_rate: FloatArray
-                     ) -> tuple[FloatArray, FloatArray]:
-        """S1 bounds |a| <= a_max, |r| <= r_max."""
-        return (np.clip(accel, -self.a_max, self.a_max), np.clip(yaw_rate, -self.r_max, self.r_max))
-
     def step(self, state: FleetState, accel: FloatArray, yaw_rate: FloatArray) -> FleetState:
         """Advance every world by one control period (RK4, command held). Returns a new state.
 
@@ -395,7 +391,7 @@ class FleetCore:
         obs = np.empty((w, n, layout.shape[0]), dtype=np.float32)
         rewarded = action is not None
         act = (np.ascontiguousarray(action, dtype=np.float64) if rewarded
-               else self._no_meas.reshape(1, 1, 5)[:, :, :2])
+               else self._no_action)
         SK.evaluate(*self.path.kernel, *self.kernel, q, state.steps, v1, v1_dot, sensed, meas,
                     linked, sigma_hat, aoi, act, rewarded, layout, low, high, truth, measured,
                     extra, terms, reward, terminated, obs)

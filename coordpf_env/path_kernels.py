@@ -54,14 +54,6 @@ class PathKernel(NamedTuple):
     pi: np.ndarray  # int64: kind, offsets and shapes (see _I_*), then the table ie
 
     @property
-    def kind(self) -> int:
-        return int(self.pi[0])
-
-    @property
-    def fp(self) -> np.ndarray:
-        return self.pf[:HEADER]
-
-    @property
     def td(self) -> np.ndarray:
         """The 1-D table ``td`` (a composite's node arc lengths, a spline's knots)."""
         return self.pf[self.pi[_I_TD]:self.pi[_I_TD] + self.pi[_I_NTD]]
