@@ -78,6 +78,7 @@ from agents.run_folder import (
     write_json_atomic,
 )
 from agents.shaping import check_shaping
+from agents.task_proto import check_task
 from coordpf_env.commandline import (
     CommandParser,
     UsageError,
@@ -99,7 +100,7 @@ from coordpf_env.scenario import (
 CONFIG_DIR = FsPath(__file__).with_name("configs")
 EVAL_LOG = "eval_log.jsonl"
 #: config keys under which new keys may be added (keyword arguments passed through)
-OPEN_SECTIONS = ("ppo", "ppo.policy_kwargs", "sac", "sac.policy_kwargs")
+OPEN_SECTIONS = ("ppo", "ppo.policy_kwargs", "sac", "sac.policy_kwargs", "task")
 ALGO_CONFIG_DIR = CONFIG_DIR / "algo"
 
 
@@ -218,6 +219,9 @@ def check_config(cfg: Mapping[str, Any]) -> None:
     for entry in cfg["eval"]["scenarios"] or []:
         scenario_from_entry(entry)
     termination_penalty(cfg)
+    if check_task(cfg["task"]) is not None and cfg["minimal_obs"]:
+        raise ValueError("config task needs the full observation (it reads v, v_d); "
+                         "minimal_obs must be false")
 
 
 def training_entries(cfg: Mapping[str, Any]) -> list[Any]:
@@ -552,7 +556,7 @@ def build_env(cfg: Mapping[str, Any]) -> Any:
     """The training env stack: native vec env, residual wrapper (when configured),
     VecMonitor (episode stats of the env's own reward), precision and quadratic shaping
     (:mod:`agents.shaping`, when ``shaping.precision`` or ``shaping.quadratic`` > 0),
-    termination penalty,
+    task v1's reward (:mod:`agents.task_proto`, when ``task`` is set), termination penalty,
     VecNormalize."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -569,10 +573,15 @@ def build_env(cfg: Mapping[str, Any]) -> Any:
 
         venv = precision_shaping(venv, shaping["precision"], shaping["eps"],
                                  shaping["quadratic"])
+    gamma = cfg[cfg["algorithm"]].get("gamma", 0.99)
+    task = check_task(cfg["task"])
+    if task is not None:  # task v1's reward and termination (agents.task_proto)
+        from agents.task_proto import task_reward
+
+        venv = task_reward(venv, task, gamma)
     penalty = termination_penalty(cfg)
     if penalty > 0:
         venv = penalise_terminations(venv, penalty)
-    gamma = cfg[cfg["algorithm"]].get("gamma", 0.99)
     return VecNormalize(venv, gamma=gamma, **cfg["vecnormalize"])
 
 
