@@ -26,6 +26,9 @@ along-track, coordination, speed), ``z_k`` = error / scale, ``w_k`` the scenario
 - ``progress``: potential-based shaping F = gamma Phi(o') - Phi(o) with
   Phi = -progress * sum_k w_k rho(z_k) [s] (Ng, Harada & Russell 1999: the optimal
   policies are unchanged), a reward for each step's reduction of the errors.
+- ``team`` in [0, 1]: each vehicle is charged ``(1 - team) cost_i + team mean_j cost_j``
+  over its fleet (0: its own cost only). A leader's own errors do not include its
+  followers' Delta s, which its speed decides; a shared part makes it pay for them.
 - ``termination`` (a world leaves the corridor): ``"discounted"`` charges
   ``dt * cost(o_T) / (1 - gamma)``, the discounted cost of staying in the terminal state
   forever, i.e. the scale of the return; a number charges that much; ``"none"`` nothing.
@@ -50,7 +53,8 @@ TERMINATIONS = ("discounted", "none")
 #: the section's keys and defaults (``task: {}`` is the v0 kernel with the discounted
 #: termination)
 DEFAULT: dict[str, Any] = {"kernel": "capped", "precision": 0.0, "eps": 0.05,
-                           "progress": 0.0, "termination": "discounted"}
+                           "progress": 0.0, "team": 0.0, "termination": "discounted"}
+_NUMBERS = ("precision", "eps", "progress", "team")
 
 
 def check_task(doc: Any) -> dict[str, Any] | None:
@@ -75,13 +79,15 @@ def check_task(doc: Any) -> dict[str, Any] | None:
         if not ok:
             raise ValueError(f"config task.{key} must be a finite number "
                              f"{'> 0' if positive else '>= 0'}, got {v!r}")
+    team = out["team"]
+    if isinstance(team, bool) or not isinstance(team, int | float) or not 0 <= team <= 1:
+        raise ValueError(f"config task.team must be a number in [0, 1], got {team!r}")
     term = out["termination"]
     number = not isinstance(term, bool) and isinstance(term, int | float)
     if not (term in TERMINATIONS or (number and math.isfinite(term) and term >= 0)):
         raise ValueError(f"config task.termination must be one of {list(TERMINATIONS)} or a "
                          f"number >= 0, got {term!r}")
-    return {k: (float(v) if k in ("precision", "eps", "progress") else v)
-            for k, v in out.items()}
+    return {k: (float(v) if k in _NUMBERS else v) for k, v in out.items()}
 
 
 def kernel(z: np.ndarray, name: str) -> np.ndarray:
@@ -132,6 +138,15 @@ def step_cost(observation: np.ndarray, action: np.ndarray, names: tuple[str, ...
     return cost + weights.effort * 0.5 * np.sum(u * u, axis=-1)
 
 
+def team_cost(cost: np.ndarray, n_vehicles: int, team: float) -> np.ndarray:
+    """``(1 - team) cost_i + team mean_j cost_j`` per fleet; ``cost`` (W * N,) in slot
+    order (vehicle ``k % N`` of world ``k // N``)."""
+    if team == 0:
+        return cost
+    per = cost.reshape(-1, n_vehicles)
+    return ((1.0 - team) * per + team * per.mean(axis=1, keepdims=True)).reshape(-1)
+
+
 def termination_charge(terminal_cost: np.ndarray, dt: float, gamma: float,
                        termination: str | float) -> np.ndarray:
     """The penalty of a terminated slot from its last step's cost (see ``termination``)."""
@@ -155,7 +170,7 @@ def task_reward(venv: Any, task: Mapping[str, Any], gamma: float) -> Any:
 
     base = venv.unwrapped
     blocks = [(b.offset, b.stop, observation_names(b.scenario, b.minimal_obs),
-               b.scenario.reward, b.scenario.dt) for b in base.blocks]
+               b.scenario.reward, b.scenario.dt, b.n_vehicles) for b in base.blocks]
     if any(b.minimal_obs for b in base.blocks):
         raise ValueError("config task needs the full observation (it reads v, v_d); "
                          "minimal_obs must be false")
@@ -183,9 +198,9 @@ def task_reward(venv: Any, task: Mapping[str, Any], gamma: float) -> Any:
             for k in ended:  # an ended episode: its last observation
                 post[k] = infos[k]["terminal_observation"]
             out = np.empty(len(rew))
-            for start, stop, names, weights, dt in blocks:
-                cost = step_cost(post[start:stop], self._actions[start:stop], names, weights,
-                                 task)
+            for start, stop, names, weights, dt, n in blocks:
+                cost = team_cost(step_cost(post[start:stop], self._actions[start:stop], names,
+                                           weights, task), n, task["team"])
                 r = -dt * cost
                 if task["progress"] > 0:
                     phi_next = -task["progress"] * error_penalty(post[start:stop], names,

@@ -137,6 +137,21 @@ def test_termination_charges_the_discounted_terminal_cost() -> None:
     assert terminated > 0
 
 
+def test_team_share_mixes_the_fleet_mean_cost() -> None:
+    """team t: vehicle i of a world is charged (1 - t) cost_i + t mean_j cost_j."""
+    over = {"horizon": 0.4, "dt": 0.1}
+    names = observation_names(get_scenario("line"))
+    env = _envs({"kernel": "huber", "termination": "none", "team": 0.4}, over)
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        act = rng.uniform(-1, 1, (env.num_envs, 2)).astype(np.float32)
+        obs, rew, done, infos = env.step(act)
+        own = _cost(_post(obs, done, infos), act, names, "huber")
+        fleet = np.repeat(own.reshape(4, 3).mean(axis=1), 3)  # 4 worlds of 3 vehicles
+        np.testing.assert_allclose(rew, -0.1 * (0.6 * own + 0.4 * fleet), rtol=1e-5,
+                                   atol=1e-7)
+
+
 def test_progress_shaping_is_the_potential_difference() -> None:
     """reward(progress p) - reward(0) = gamma Phi(o') - Phi(o), Phi = -p sum w rho(z),
     o the observation the action was taken on (a restarted world's first one)."""
@@ -173,6 +188,7 @@ def test_progress_shaping_is_the_potential_difference() -> None:
     ({"termination": "auto"}, r"task.termination must be one of \['discounted', 'none'\] "
                               r"or a number >= 0, got 'auto'"),
     ({"termination": -1.0}, r"task.termination must be one of"),
+    ({"team": 1.5}, r"task.team must be a number in \[0, 1\], got 1.5"),
     ({"gain": 1}, r"config task must be null or an object with keys"),
     ("huber", r"config task must be null or an object with keys"),
 ])
@@ -184,7 +200,7 @@ def test_task_errors(doc: object, match: str) -> None:
 def test_task_in_the_config() -> None:
     cfg = load_config("paper", sets=["task.kernel=huber", "task.precision=0.2"])
     assert check_task(cfg["task"]) == {"kernel": "huber", "precision": 0.2, "eps": 0.05,
-                                       "progress": 0.0, "termination": "discounted"}
+                                       "progress": 0.0, "team": 0.0, "termination": "discounted"}
     assert load_config("paper")["task"] is None
     with pytest.raises(ValueError, match=r"config task.eps must be a finite number > 0"):
         load_config("paper", sets=["task.eps=0"])
