@@ -128,7 +128,7 @@ def evaluate(rungs: Sequence[Rung], scenarios: Sequence[str], cases: int, worker
     Row labels: each rung's name, and ``lyapunov@dt`` / ``ilos@dt`` for every period.
     """
     periods = {(r.dt, r.substeps) for r in rungs}
-    jobs = []
+    jobs: list[Job] = []
     for sname in scenarios:
         base = get_scenario(sname)
         periods_here = periods | {(base.dt, base.substeps)}
@@ -146,12 +146,12 @@ def evaluate(rungs: Sequence[Rung], scenarios: Sequence[str], cases: int, worker
     for j in jobs:
         n_runs[j.label] = max(n_runs.get(j.label, 0), j.run + 1)
     out: dict[tuple[str, str], np.ndarray] = {}
-    for r in results:
-        key = (r.label, r.scenario_name)
+    for res in results:
+        key = (res.label, res.scenario_name)
         if key not in out:
-            out[key] = np.full((len(METRICS), n_runs[r.label], cases), np.nan)
+            out[key] = np.full((len(METRICS), n_runs[res.label], cases), np.nan)
         for m, metric in enumerate(METRICS):
-            out[key][m, r.run, r.index - 1] = r.metrics[metric]
+            out[key][m, res.run, res.index - 1] = res.metrics[metric]
     return out
 
 
