@@ -2,7 +2,7 @@
 # The task-v1 ablation ladder on `paper` (docs/task_v1.md): every rung's training seeds,
 # the rejected screens, and the held-out evaluation. Run from the repository root:
 #
-#   bash agents/configs/task_v1/campaign.sh ladder     # rungs r0..r5, seeds 0-2 (one at a time)
+#   bash agents/configs/task_v1/campaign.sh ladder     # rungs r0..r6, seeds 0-2 (one at a time)
 #   bash agents/configs/task_v1/campaign.sh screens    # the rejected / period screens, seed 0
 #   bash agents/configs/task_v1/campaign.sh eval       # held-out table -> docs/task_v1/
 #
@@ -13,8 +13,8 @@
 set -euo pipefail
 
 SEEDS=${SEEDS:-0 1 2}
-RUNGS=${RUNGS:-r0_v0 r1_period r2_rollout r3_termination r4_speed r5_precision}
-SCREENS=${SCREENS:-s_huber s_no_speed s_p010 s_p050 s_fixed}
+RUNGS=${RUNGS:-r0_v0 r1_period r2_rollout r3_termination r4_speed r5_precision r6_progress}
+SCREENS=${SCREENS:-s_huber s_no_speed s_huber_team s_speed_start s_gamma995 s_effort s_p010 s_p050 s_fixed}
 STEPS=${STEPS:-6000000}
 OUT=${OUT:-runs/task_v1}
 C=agents/configs/task_v1
