@@ -54,14 +54,19 @@ def check_shaping(doc: Any) -> dict[str, float]:
         raise ValueError(f"config shaping must be an object with keys {sorted(DEFAULT)}, "
                          f"got {doc!r}")
     out = {**DEFAULT, **doc}
-    for key, lo_open in (("precision", False), ("eps", True), ("quadratic", False)):
-        v = out[key]
-        ok = not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) \
-            and (v > 0 if lo_open else v >= 0)
-        if not ok:
-            raise ValueError(f"config shaping.{key} must be a number {'> 0' if lo_open else '>= 0'}"
-                             f", got {v!r}")
-    return {k: float(v) for k, v in out.items()}
+    return {key: check_coefficient("shaping", key, out[key], positive=key == "eps")
+            for key in out}
+
+
+def check_coefficient(section: str, key: str, value: Any, positive: bool = False) -> float:
+    """``value`` as a float if it is a finite number >= 0 (> 0 when ``positive``), else
+    a ValueError naming ``config <section>.<key>``."""
+    ok = not isinstance(value, bool) and isinstance(value, int | float) \
+        and math.isfinite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        raise ValueError(f"config {section}.{key} must be a number {'> 0' if positive else '>= 0'}"
+                         f", got {value!r}")
+    return float(value)
 
 
 def precision_term(observation: np.ndarray, names: tuple[str, ...], weights: Any,

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.shaping import check_coefficient
 from coordpf_env.observation import observation_names
 from coordpf_env.reward import CAP, SCALES
 
@@ -54,7 +55,6 @@ TERMINATIONS = ("discounted", "none")
 #: termination)
 DEFAULT: dict[str, Any] = {"kernel": "capped", "precision": 0.0, "eps": 0.05,
                            "progress": 0.0, "team": 0.0, "termination": "discounted"}
-_NUMBERS = ("precision", "eps", "progress", "team")
 
 
 def check_task(doc: Any) -> dict[str, Any] | None:
@@ -72,13 +72,8 @@ def check_task(doc: Any) -> dict[str, Any] | None:
     if out["kernel"] not in KERNELS:
         raise ValueError(f"config task.kernel must be one of {list(KERNELS)}, "
                          f"got {out['kernel']!r}")
-    for key, positive in (("precision", False), ("eps", True), ("progress", False)):
-        v = out[key]
-        ok = not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) \
-            and (v > 0 if positive else v >= 0)
-        if not ok:
-            raise ValueError(f"config task.{key} must be a finite number "
-                             f"{'> 0' if positive else '>= 0'}, got {v!r}")
+    for key in ("precision", "eps", "progress"):
+        out[key] = check_coefficient("task", key, out[key], positive=key == "eps")
     team = out["team"]
     if isinstance(team, bool) or not isinstance(team, int | float) or not 0 <= team <= 1:
         raise ValueError(f"config task.team must be a number in [0, 1], got {team!r}")
@@ -87,7 +82,8 @@ def check_task(doc: Any) -> dict[str, Any] | None:
     if not (term in TERMINATIONS or (number and math.isfinite(term) and term >= 0)):
         raise ValueError(f"config task.termination must be one of {list(TERMINATIONS)} or a "
                          f"number >= 0, got {term!r}")
-    return {k: (float(v) if k in _NUMBERS else v) for k, v in out.items()}
+    out["team"] = float(team)
+    return out
 
 
 def kernel(z: np.ndarray, name: str) -> np.ndarray:

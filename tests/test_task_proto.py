@@ -182,9 +182,9 @@ def test_progress_shaping_is_the_potential_difference() -> None:
 @pytest.mark.parametrize(("doc", "match"), [
     ({"kernel": "l1"}, r"task.kernel must be one of \['capped', 'huber', 'quadratic'\], "
                        r"got 'l1'"),
-    ({"precision": -1}, r"task.precision must be a finite number >= 0, got -1"),
-    ({"eps": 0}, r"task.eps must be a finite number > 0, got 0"),
-    ({"progress": math.inf}, r"task.progress must be a finite number >= 0, got inf"),
+    ({"precision": -1}, r"task.precision must be a number >= 0, got -1"),
+    ({"eps": 0}, r"task.eps must be a number > 0, got 0"),
+    ({"progress": math.inf}, r"task.progress must be a number >= 0, got inf"),
     ({"termination": "auto"}, r"task.termination must be one of \['discounted', 'none'\] "
                               r"or a number >= 0, got 'auto'"),
     ({"termination": -1.0}, r"task.termination must be one of"),
@@ -202,7 +202,7 @@ def test_task_in_the_config() -> None:
     assert check_task(cfg["task"]) == {"kernel": "huber", "precision": 0.2, "eps": 0.05,
                                        "progress": 0.0, "team": 0.0, "termination": "discounted"}
     assert load_config("paper")["task"] is None
-    with pytest.raises(ValueError, match=r"config task.eps must be a finite number > 0"):
+    with pytest.raises(ValueError, match=r"config task.eps must be a number > 0"):
         load_config("paper", sets=["task.eps=0"])
     with pytest.raises(ValueError, match="config task needs the full observation"):
         load_config("paper", sets=["task.kernel=huber", "minimal_obs=true"])
