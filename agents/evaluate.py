@@ -132,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``coordpf eval``."""
-    from agents.policies import PPOPolicy, fit_layout, load_for, needs_rl
+    from agents.policies import TrainedPolicy, fit_layout, load_for, needs_rl
     from coordpf_env.scenario import get_scenario
 
     args = build_parser().parse_args(list(argv) if argv is not None else None)
@@ -144,7 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             require(("torch", "stable_baselines3"), f"evaluating {args.policy!r}")
         scenario = get_scenario(args.scenario)  # an ideal-world model runs on S8 layouts
         policy = load_for(args.policy, scenario, trust=args.trust)
-        if isinstance(policy, PPOPolicy):
+        if isinstance(policy, TrainedPolicy):
             print(f"coordpf eval: {policy.describe()}")
         policy = fit_layout(policy, scenario)
         result = evaluate(policy, args.scenario, args.episodes, args.seed)

@@ -34,13 +34,12 @@ here, so they accept the same names:
 
 A :class:`TrainedPolicy` sees raw observations, exactly like the reference controller:
 it normalises them with the saved statistics (observations only, never updated) and
-calls the SB3 policy deterministically (``PPOPolicy`` is its older name).
+calls the SB3 policy deterministically.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import pickle
 from pathlib import Path as FsPath
 from typing import Any, TypeVar
@@ -50,7 +49,6 @@ import numpy as np
 from agents.residual import Residual
 from agents.run_folder import (
     BEST_DIR,
-    CONFIG_FILE,
     MODEL_DIR,
     NormalizerStats,
     RunFolderError,
@@ -210,10 +208,6 @@ class TrainedPolicy:
         action, _ = self.learned(net_obs, None, None, deterministic)
         return (self.residual.apply(obs, action, integral),
                 self.residual.integrate(integral, obs))
-
-
-#: the older name (PPO was the only algorithm)
-PPOPolicy = TrainedPolicy
 
 
 def state_of(path: FsPath) -> FsPath | None:
@@ -420,20 +414,6 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
                          f"scenario {sc.name!r} observations have {full} (or {minimal} "
                          "minimal)")
     return policy
-
-
-def run_config(path: str | FsPath) -> dict[str, Any]:
-    """The ``config.json`` record of the run folder holding ``path`` (empty if absent)."""
-    p = FsPath(path)
-    for folder in (p, p.parent, p.parent.parent):
-        if (folder / CONFIG_FILE).is_file():
-            try:
-                doc = json.loads((folder / CONFIG_FILE).read_text())
-            except (OSError, json.JSONDecodeError) as err:
-                raise RunFolderError(f"{str(folder / CONFIG_FILE)!r} is not readable JSON "
-                                     f"({err})") from None
-            return doc if isinstance(doc, dict) else {}
-    return {}
 
 
 # --------------------------------------------------------------------------- layouts

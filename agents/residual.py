@@ -79,6 +79,7 @@ import numpy as np
 
 from coordpf_env.observation import observation_names
 from coordpf_env.policy import Policy
+from coordpf_env.reward import SCALES, observed_errors
 from coordpf_env.scenario import Scenario
 
 
@@ -98,11 +99,12 @@ SCALE_MAX = 2.0
 GATE_MAX = 100.0
 
 
-#: observation errors the gate reads: entry -> the reward term whose scale divides it
-GATE_ERRORS = {"s_e": "along_track", "y_e": "cross_track", "psi_e": "heading",
-               "delta_s": "coordination"}
-#: errors whose running integrals the integral feature holds: entry -> reward term
-INTEGRATED = {"s_e": "along_track", "y_e": "cross_track", "delta_s": "coordination"}
+#: the reward terms whose errors (:func:`coordpf_env.reward.term_errors`) the gate reads,
+#: each over its reward scale, in the order they are summed (the speed error last)
+GATE_TERMS = ("along_track", "cross_track", "heading", "coordination")
+#: the reward terms whose errors' running integrals the integral feature holds (s_e, y_e,
+#: delta_s)
+INTEGRATED = ("along_track", "cross_track", "coordination")
 #: error [m] above which the integrals' rate saturates (at INTEGRAL_BAND / 2 m/s)
 INTEGRAL_BAND = 0.5
 #: time [s]: the integrals' clip is INTEGRAL_TIME * INTEGRAL_BAND, also their gate scale
@@ -119,9 +121,8 @@ def integrate(integral: np.ndarray, observation: np.ndarray, names: tuple[str, .
     """One control period of the integral feature: ``clip(I + dt * rho(e(obs)), -L, L)``,
     ``rho(e) = e b^2 / (e^2 + b^2)`` (rows of raw observations laid out as ``names``;
     ``I`` (n, 3) in :data:`INTEGRATED` order)."""
-    obs = np.asarray(observation, dtype=np.float64)
-    col = {n: i for i, n in enumerate(names)}
-    err = np.stack([obs[..., col[n]] for n in INTEGRATED], axis=-1)
+    errors = observed_errors(observation, names)
+    err = np.stack([errors[term] for term in INTEGRATED], axis=-1)
     b2 = INTEGRAL_BAND * INTEGRAL_BAND
     rate = err * b2 / (err * err + b2)
     bound = integral_bounds()
@@ -146,12 +147,9 @@ def gate_weight(observation: np.ndarray, names: tuple[str, ...], width: float | 
     over its reward scale, ``z`` that of the same errors and of the integrals
     ``integral`` (n, 3) over their clip, when given. ``width`` None drops the first
     factor, ``taper`` None the second."""
-    from coordpf_env.reward import SCALES
-
-    obs = np.asarray(observation, dtype=np.float64)
-    col = {n: i for i, n in enumerate(names)}
-    ze2 = sum(np.square(obs[..., col[n]] / SCALES[term]) for n, term in GATE_ERRORS.items())
-    ze2 = ze2 + np.square((obs[..., col["v"]] - obs[..., col["v_d"]]) / SCALES["speed"])
+    errors = observed_errors(observation, names)
+    ze2 = sum(np.square(errors[term] / SCALES[term]) for term in GATE_TERMS)
+    ze2 = ze2 + np.square(errors["speed"] / SCALES["speed"])
     weight = np.ones(np.shape(ze2))
     if width is not None:
         z2 = ze2

@@ -37,11 +37,8 @@ from typing import Any
 import numpy as np
 
 from coordpf_env.observation import observation_names
-from coordpf_env.reward import SCALES
+from coordpf_env.reward import SCALES, observed_errors
 
-#: observation entries of each shaped reward term (speed: v - v_d)
-TERM_ERRORS = {"cross_track": "y_e", "heading": "psi_e", "along_track": "s_e",
-               "coordination": "delta_s"}
 #: the position terms the quadratic term charges (S7's formation error is a distance)
 QUADRATIC_TERMS = ("cross_track", "along_track", "coordination")
 #: the defaults: off
@@ -66,12 +63,10 @@ def check_shaping(doc: Any) -> dict[str, float]:
 
 def precision_term(observation: np.ndarray, names: tuple[str, ...], weights: Any,
                    precision: float, eps: float) -> np.ndarray:
-    """``-precision * sum_k w_k |z_k| / (|z_k| + eps)`` per row of raw observations."""
-    obs = np.asarray(observation, dtype=np.float64)
-    col = {n: i for i, n in enumerate(names)}
-    errors = {term: obs[..., col[name]] for term, name in TERM_ERRORS.items()}
-    errors["speed"] = obs[..., col["v"]] - obs[..., col["v_d"]]
-    total = np.zeros(obs.shape[:-1])
+    """``-precision * sum_k w_k |z_k| / (|z_k| + eps)`` per row of raw observations, over
+    the reward's penalised terms."""
+    errors = observed_errors(observation, names)
+    total = np.zeros(np.shape(observation)[:-1])
     for term, x in errors.items():
         z = np.abs(x) / SCALES[term]
         total += getattr(weights, term) * z / (z + eps)
@@ -82,11 +77,10 @@ def quadratic_term(observation: np.ndarray, names: tuple[str, ...], weights: Any
                    quadratic: float) -> np.ndarray:
     """``-quadratic * sum_k w_k z_k^2`` over :data:`QUADRATIC_TERMS`, per row of raw
     observations."""
-    obs = np.asarray(observation, dtype=np.float64)
-    col = {n: i for i, n in enumerate(names)}
-    total = np.zeros(obs.shape[:-1])
+    errors = observed_errors(observation, names)
+    total = np.zeros(np.shape(observation)[:-1])
     for term in QUADRATIC_TERMS:
-        z = obs[..., col[TERM_ERRORS[term]]] / SCALES[term]
+        z = errors[term] / SCALES[term]
         total += getattr(weights, term) * z * z
     return -quadratic * total
 

@@ -58,7 +58,6 @@ from typing import Any
 
 import numpy as np
 
-from agents.algorithms import ALGORITHMS as SB3_ALGORITHMS
 from agents.algorithms import Algorithm, get_algorithm, unknown_keys
 from agents.residual import ResidualSpec
 from agents.run_folder import (
@@ -277,10 +276,6 @@ def scenario_from_entry(entry: Any) -> Scenario:
     return get_scenario(entry["scenario"], **overrides)
 
 
-def _entry_name(entry: Any) -> str:
-    return entry if isinstance(entry, str) else json.dumps(entry, sort_keys=True)
-
-
 # --------------------------------------------------------------------------- pieces
 def make_vec_env(cfg: Mapping[str, Any]) -> Any:
     """The training vec env of a config (curriculum blocks of ``n_worlds`` worlds each)."""
@@ -359,11 +354,6 @@ def check_algorithm_kwargs(cfg: Mapping[str, Any]) -> None:
     rules (:meth:`agents.algorithms.Algorithm.check_kwargs`; ValueError naming the key)."""
     algo = get_algorithm(cfg["algorithm"])
     algo.check_kwargs(cfg[algo.name])
-
-
-def check_ppo_kwargs(cfg: Mapping[str, Any]) -> None:
-    """``ppo.*`` and ``ppo.policy_kwargs.*`` (see :func:`check_algorithm_kwargs`)."""
-    SB3_ALGORITHMS["ppo"].check_kwargs(cfg["ppo"])
 
 
 _unknown_keys = unknown_keys

@@ -52,8 +52,9 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from agents.residual import Residual, ResidualSpec, integral_bounds
+from coordpf_env.actions import ACTION_DIM, check_action, check_finite_rows
 from coordpf_env.scenario import Scenario, get_scenario
-from coordpf_env.task import ACTION_DIM, FleetTask, check_action
+from coordpf_env.task import FleetTask
 from coordpf_env.validate import (
     WORLDS_MAX,
     Choice,
@@ -64,7 +65,7 @@ from coordpf_env.validate import (
     check_sequence_of,
     fail,
 )
-from coordpf_env.vector import WorldBatch
+from coordpf_env.view import WorldBatch
 
 RENDER_MODES = (None, "rgb_array")
 #: attributes of a slot that come from the simulation and cannot be set per slot
@@ -224,7 +225,7 @@ class CoordPFVecEnv(VecEnv):
             self._stagger_rng = np.random.default_rng([self._seeds[0], 1])
         for b in self.blocks:
             b.worlds.seed(self._seeds[b.offset:b.stop:b.n_vehicles])
-            parts.append(b.worlds.reset().reshape(-1, self.obs_dim))
+            parts.append(b.worlds.reset().obs.reshape(-1, self.obs_dim))
             if self.stagger:
                 state = b.worlds.state
                 assert state is not None
@@ -241,11 +242,8 @@ class CoordPFVecEnv(VecEnv):
         """Store the actions (W*N, 2) for :meth:`step_wait`, validating them."""
         act = check_action(actions, f"actions (shape (num_envs, {ACTION_DIM}), one row per slot)",
                            (self.num_envs, ACTION_DIM), finite=False)
-        finite = np.isfinite(act)
-        if not finite.all():
-            bad = int(np.flatnonzero(~finite.all(axis=1))[0])
-            # raises, naming slot, world and vehicle
-            check_action(act[bad], f"action for {self._who(bad)}")
+        # raises, naming slot, world and vehicle
+        check_finite_rows(act, lambda k: f"action for {self._who(k[0])}")
         self._actions = act
 
     def step_wait(self) -> VecEnvStepReturn:
@@ -280,7 +278,7 @@ class CoordPFVecEnv(VecEnv):
         if done_w.any():
             ended = np.flatnonzero(done_w)
             last = obs[ended]  # copy: the slots' terminal observations
-            obs[ended] = b.worlds.restart(res.state, ended)
+            obs[ended] = b.worlds.restart(res.state, ended).obs
             for j, w in enumerate(ended.tolist()):  # finished worlds only
                 truncated = bool(res.truncated[w])
                 first = b.offset + w * n

@@ -38,6 +38,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from baselines.lyapunov import LyapunovGains, s5_accel, s5_yaw_rate
+from coordpf_env.actions import normalised_action
 from coordpf_env.frenet import approach_angle, error_rates, target_speed
 from coordpf_env.observation import Obs, observation_names, unpack
 from coordpf_env.scenario import Scenario
@@ -196,9 +197,7 @@ class BacksteppingController:
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Policy interface: normalised actions (..., 2) in [-1, 1] (float32)."""
         force, torque = self.command(observation)
-        f_max, n_max = self.model.input_bounds()
-        act = np.stack([force / f_max, torque / n_max], axis=-1)
-        return np.clip(act, -1.0, 1.0).astype(np.float32), state
+        return normalised_action(force, torque, self.model.input_bounds()), state
 
 
 class NaiveYawRateController(BacksteppingController):

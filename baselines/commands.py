@@ -5,17 +5,22 @@ their own yaw-rate law but track speed with the same law, so that the coordinati
 (S4, carried by each vehicle's ``v_d`` and ``v_d_dot`` observations) is identical:
 
     a = v_d_dot - k4 (v - v_d)                                           (S5, paper eq. 10)
+
+and each is a :class:`KinematicController`: a law on observation vectors with its
+gains, whose physical commands become actions by the env's own rule
+(:func:`coordpf_env.actions.normalised_action`).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from coordpf_env.observation import Obs
-from coordpf_env.paths import FloatArray
+from coordpf_env.actions import normalised_action
+from coordpf_env.arraytypes import FloatArray
+from coordpf_env.observation import OBS_NAMES, Obs
 from coordpf_env.scenario import Scenario, VehicleLimits, get_scenario
 
 
@@ -24,10 +29,29 @@ def speed_law(o: Obs, k4: float) -> FloatArray:
     return o.v_d_dot - k4 * (o.v - o.v_d)
 
 
-def normalised_action(a: ArrayLike, r: ArrayLike, limits: VehicleLimits) -> np.ndarray:
-    """Physical (a [m/s^2], r [rad/s]) -> the env's action box: (..., 2) float32 in [-1, 1]."""
-    act = np.stack([np.divide(a, limits.a_max), np.divide(r, limits.r_max)], axis=-1)
-    return np.clip(act, -1.0, 1.0).astype(np.float32)
+class KinematicController:
+    """Base of the controllers of the kinematic unicycle (S1) on observation vectors.
+
+    Args:
+        gains: the law's gains (None: its defaults, :attr:`default_gains`).
+        limits: vehicle limits, used only to normalise commands into the env's
+            [-1, 1] action box (:meth:`actions`; the env scales them back).
+        names: the observation layout (``observation_names(scenario)``; the base
+            layout by default); the law reads the base fields by name.
+    """
+
+    #: the gains' class (its defaults are the law's)
+    default_gains: ClassVar[type]
+
+    def __init__(self, gains: Any = None, limits: VehicleLimits | None = None,
+                 names: tuple[str, ...] = OBS_NAMES) -> None:
+        self.gains = gains if gains is not None else self.default_gains()
+        self.limits = limits if limits is not None else VehicleLimits()
+        self.names = names
+
+    def actions(self, a: ArrayLike, r: ArrayLike) -> np.ndarray:
+        """Physical (a [m/s^2], r [rad/s]) -> the env's action box: (..., 2) float32."""
+        return normalised_action(a, r, (self.limits.a_max, self.limits.r_max))
 
 
 def scenario_of(env_or_scenario: Any, who: str) -> Scenario:

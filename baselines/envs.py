@@ -1,10 +1,12 @@
 """Env views that need a controller for the vehicles nobody learns: the reference is injected.
 
-The Gymnasium ids ``coordpf/SingleVehicle-v0`` (and its vector entry point) point here:
+The Gymnasium id ``coordpf/SingleVehicle-v0`` (and its vector entry point) points here:
 one vehicle is learned, the others are driven by the paper's controller
-(:class:`~baselines.lyapunov.LyapunovController` with the scenario's limits) unless
-``others`` is given. The env layer (:mod:`coordpf_env.gym_env`,
-:mod:`coordpf_env.vector`) holds no controller of its own.
+(:func:`~baselines.lyapunov.lyapunov_policy` of the scenario) unless ``others`` is
+given. The env layer (:mod:`coordpf_env.gym_env`, :mod:`coordpf_env.vector`) holds no
+controller of its own, so this layer registers the id: importing ``baselines`` calls
+:func:`register_envs` (``gymnasium.make("baselines:coordpf/SingleVehicle-v0")`` imports
+it first).
 """
 
 from __future__ import annotations
@@ -15,8 +17,14 @@ from baselines.lyapunov import LyapunovController, lyapunov_policy
 from coordpf_env.env import resolve_scenario
 from coordpf_env.gym_env import SingleVehicleEnv
 from coordpf_env.policy import Policy
+from coordpf_env.registration import register_gymnasium
 from coordpf_env.scenario import Scenario
 from coordpf_env.vector import SingleVehicleVectorEnv
+
+SINGLE_VEHICLE_ID = "coordpf/SingleVehicle-v0"
+#: Gymnasium id -> (entry point, vector entry point) of this layer's views
+GYMNASIUM_ENVS = {SINGLE_VEHICLE_ID: ("baselines.envs:single_vehicle_env",
+                                      "baselines.envs:single_vehicle_vector_env")}
 
 
 def _reference(scenario: str | Scenario, overrides: dict[str, Any],
@@ -46,3 +54,8 @@ def single_vehicle_vector_env(num_envs: int = 1, scenario: str | Scenario = "pap
     if others is None:
         others = _reference(scenario, overrides, kwargs.get("max_episode_steps"))
     return SingleVehicleVectorEnv(num_envs, scenario, others=others, **kwargs)
+
+
+def register_envs() -> None:
+    """Register ``coordpf/SingleVehicle-v0`` with Gymnasium (safe to call repeatedly)."""
+    register_gymnasium(GYMNASIUM_ENVS)

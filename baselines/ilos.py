@@ -56,10 +56,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from baselines.commands import normalised_action, scenario_of, speed_law
+from baselines.commands import KinematicController, scenario_of, speed_law
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.frenet import error_rates, wrap_to_pi
 from coordpf_env.observation import OBS_NAMES, observation_names, unpack
-from coordpf_env.paths import FloatArray
 from coordpf_env.scenario import VehicleLimits
 from coordpf_env.validate import (
     DT_MAX,
@@ -117,26 +117,27 @@ def los_angle_rate(y_e: ArrayLike, y_int: ArrayLike, y_e_dot: ArrayLike, delta: 
     return -delta * e_dot / (e * e + delta * delta)
 
 
-class ILOSController:
+class ILOSController(KinematicController):
     """ILOS steering with the S5 speed law, on observation vectors, with the integrator as state.
 
     Args:
         dt: the control period [s] (the scenario's ``dt``): the integrator advances by
             one period per :meth:`predict` call.
-        gains: controller gains.
+        gains: controller gains (:class:`ILOSGains`; None: the defaults).
         limits: vehicle limits, used only to normalise commands into the env's
             [-1, 1] action box in :meth:`predict` (the env scales them back).
         names: the observation layout (``observation_names(scenario)``; the base
             layout by default); the law reads the base fields by name.
     """
 
+    default_gains = ILOSGains
+    gains: ILOSGains
+
     def __init__(self, dt: float, gains: ILOSGains | None = None,
                  limits: VehicleLimits | None = None,
                  names: tuple[str, ...] = OBS_NAMES) -> None:
         self.dt = check("ILOSController.dt", dt, Number(DT_MIN, DT_MAX, unit="s"))
-        self.gains = gains if gains is not None else ILOSGains()
-        self.limits = limits if limits is not None else VehicleLimits()
-        self.names = names
+        super().__init__(gains, limits, names)
 
     def command(self, observation: np.ndarray, y_int: ArrayLike
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -192,7 +193,7 @@ class ILOSController:
         obs = np.asarray(observation)
         y_int = self._state(obs.shape[:-1], state, episode_start)
         a, r, y_int_dot = self.command(obs, y_int)
-        return normalised_action(a, r, self.limits), y_int + self.dt * y_int_dot
+        return self.actions(a, r), y_int + self.dt * y_int_dot
 
 
 def ilos_policy(env_or_scenario: Any, gains: ILOSGains | None = None) -> ILOSController:

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.commands import normalised_action, scenario_of, speed_law
+from baselines.commands import KinematicController, scenario_of, speed_law
 from coordpf_env.frenet import approach_angle, approach_angle_rate, error_rates, sinc_diff
 from coordpf_env.observation import OBS_NAMES, Obs, observation_names, unpack
 from coordpf_env.scenario import VehicleLimits
@@ -64,23 +64,24 @@ def s5_accel(o: Obs, g: LyapunovGains) -> np.ndarray:
     return speed_law(o, g.k4)
 
 
-class LyapunovController:
+class LyapunovController(KinematicController):
     """Reference policy: the S5 law on observation vectors.
 
     Args:
-        gains: controller gains.
+        gains: controller gains (:class:`LyapunovGains`; None: the defaults).
         limits: vehicle limits, used only to normalise commands into the env's
             [-1, 1] action box in :meth:`predict` (the env scales them back).
         names: the observation layout (``observation_names(scenario)``; the base
             layout by default); the law reads the base fields by name.
     """
 
+    default_gains = LyapunovGains
+    gains: LyapunovGains
+
     def __init__(self, gains: LyapunovGains | None = None,
                  limits: VehicleLimits | None = None,
                  names: tuple[str, ...] = OBS_NAMES) -> None:
-        self.gains = gains if gains is not None else LyapunovGains()
-        self.limits = limits if limits is not None else VehicleLimits()
-        self.names = names
+        super().__init__(gains, limits, names)
 
     def command(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Physical command (a [m/s^2], r [rad/s]) for observations laid out as ``names``."""
@@ -92,7 +93,7 @@ class LyapunovController:
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Policy interface: normalised actions (..., 2) in [-1, 1] (float32)."""
         a, r = self.command(observation)
-        return normalised_action(a, r, self.limits), state
+        return self.actions(a, r), state
 
 
 def lyapunov_policy(env_or_scenario: Any) -> Any:

@@ -1,15 +1,15 @@
 """Throughput of the batched fleet core against a naive per-vehicle Python loop.
 
 Measures agent-steps per second (worlds x vehicles x control steps per second of
-wall time) of :meth:`coordpf_env.core.FleetCore.step` for sizes from 1 x 2 to
-4096 x 4, side by side in one run with a plain Python loop over every vehicle that
+wall time) of :meth:`coordpf_env.core.FleetCore.step` (normalised actions in) for sizes
+from 1 x 2 to 4096 x 4, side by side in one run with a plain Python loop over every vehicle that
 does the same maths with scalar ``math`` functions: S1 unicycle, S2 target law,
 S3 offset geometry, the same RK4 with the command held, the same clipping. The loop
 is checked against the core before timing (same start, same commands).
 
 Both use a counter-clockwise circle of radius 50 m (the ``paper`` path, whose scalar
-geometry the loop writes out), random starts and uniformly random physical
-commands within the limits, drawn before timing.
+geometry the loop writes out), random starts and uniformly random actions (physical
+commands within the limits), drawn before timing.
 
 A second table times each vehicle model (SPEC S9: kinematic, dynamic_unicycle,
 auv3dof) on the same scenario, interleaved, with the ratio to the kinematic model.
@@ -102,11 +102,15 @@ def to_lists(state: FleetState) -> list[list[list[float]]]:
     return [[list(map(float, q[:, w, i])) for i in range(q.shape[2])] for w in range(q.shape[1])]
 
 
-def commands(core: FleetCore, rng: np.random.Generator, steps: int) -> tuple[np.ndarray, ...]:
-    """Uniform random physical commands within the model's bounds (S1: a, r; S9: F, N)."""
-    shape = (steps, core.num_worlds, core.n)
-    c0, c1 = core.input_max
-    return rng.uniform(-c0, c0, shape), rng.uniform(-c1, c1, shape)
+def commands(core: FleetCore, rng: np.random.Generator, steps: int) -> np.ndarray:
+    """Uniform random normalised actions (steps, W, N, 2): commands within the model's
+    bounds (S1: a, r; S9: F, N)."""
+    return rng.uniform(-1.0, 1.0, (steps, core.num_worlds, core.n, 2))
+
+
+def physical(core: FleetCore, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The physical commands of normalised actions (..., 2) (the loop's inputs)."""
+    return action[..., 0] * core.input_max[0], action[..., 1] * core.input_max[1]
 
 
 def model_table(budget: float, rounds: int) -> list[tuple[str, str, float, float]]:
@@ -134,24 +138,24 @@ def check_agreement(scenario: Scenario, steps: int = 20) -> float:
     core = FleetCore(scenario, 3)
     rng = np.random.default_rng(1)
     state = core.initial_state(rng)
-    acc, yaw = commands(core, rng, steps)
+    action = commands(core, rng, steps)
     loop, q = LoopFleet(scenario), to_lists(state)
     for k in range(steps):
-        state = core.step(state, acc[k], yaw[k])
-        loop.step(q, acc[k], yaw[k])
+        state, _ = core.step(state, action[k])
+        loop.step(q, *physical(core, action[k]))
     return float(np.max(np.abs(np.moveaxis(np.array(q), -1, 0) - state.q)))
 
 
 def time_batched(core: FleetCore, rng: np.random.Generator, budget: float) -> float:
     """Agent-steps per second of FleetCore.step."""
     start = core.initial_state(rng)
-    acc, yaw = commands(core, rng, RESTART_EVERY)
-    core.step(start, acc[0], yaw[0])  # warm-up
+    action = commands(core, rng, RESTART_EVERY)
+    core.step(start, action[0])  # warm-up
     steps, state = 0, start
     t0 = time.perf_counter()
     while True:
         k = steps % RESTART_EVERY
-        state = core.step(start if k == 0 else state, acc[k], yaw[k])
+        state, _ = core.step(start if k == 0 else state, action[k])
         steps += 1
         elapsed = time.perf_counter() - t0
         if elapsed >= budget and steps >= 3:
@@ -162,7 +166,7 @@ def time_loop(core: FleetCore, rng: np.random.Generator, budget: float) -> float
     """Agent-steps per second of the per-vehicle loop (at least one step)."""
     loop = LoopFleet(core.scenario)
     start = core.initial_state(rng)
-    acc, yaw = commands(core, rng, RESTART_EVERY)
+    acc, yaw = physical(core, commands(core, rng, RESTART_EVERY))
     steps, q = 0, to_lists(start)
     t0 = time.perf_counter()
     while True:

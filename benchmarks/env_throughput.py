@@ -89,13 +89,13 @@ def core_rate(sc: Scenario, worlds: int, seconds: float) -> float:
     core = task.core
     rng = np.random.default_rng(0)
     start = core.initial_state(rng)
-    accel, yaw_rate = core.scale_action(rng.uniform(-0.2, 0.2, (worlds, sc.n_vehicles, 2)))
+    action = rng.uniform(-0.2, 0.2, (worlds, sc.n_vehicles, 2))
     holder = [start]
     count = [0]
 
     def step() -> None:
         count[0] += 1
-        new = core.step(holder[0], accel, yaw_rate)
+        new, _ = core.step(holder[0], action)
         holder[0] = start if count[0] % 500 == 0 else new  # stay near the paths
 
     return rate(step, seconds)

@@ -55,10 +55,9 @@ def main() -> None:
         core = FleetCore(sc, WORLDS)
         rng = np.random.default_rng(0)
         state = core.initial_state(rng)
-        acc = rng.uniform(-1.0, 1.0, (WORLDS, core.n)) * sc.limits.a_max
-        yaw = rng.uniform(-1.0, 1.0, (WORLDS, core.n)) * sc.limits.r_max
+        action = rng.uniform(-1.0, 1.0, (WORLDS, core.n, 2))
         sigma = state.q[4]
-        jobs[name] = {"step": partial(core.step, state, acc, yaw),
+        jobs[name] = {"step": partial(core.step, state, action),
                       "pose": partial(sc.path.pose, sigma)}
     times: dict[tuple[str, str], list[float]] = {}
     for _ in range(rounds):

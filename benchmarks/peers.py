@@ -137,6 +137,7 @@ def profile(agents: int, repeats: int = 30, rounds: int = 3) -> str:
     """Where the batched step's time goes: ns per agent-step of its parts (medians)."""
     from agents.vec_env import CoordPFVecEnv
     from coordpf_env import step_kernel as SK
+    from coordpf_env.reward import TERMS
 
     sc = get_scenario("line", offsets=BATCH_OFFSETS, along_offsets=None)
     w, n = agents // BATCH_N, BATCH_N
@@ -147,28 +148,28 @@ def profile(agents: int, repeats: int = 30, rounds: int = 3) -> str:
     core = venv.blocks[0].task.core
     state = venv.blocks[0].worlds.state
     assert state is not None
-    q, pf, pi, (fs, veh) = state.q, *core.path.kernel, core.kernel
+    q, path, path_index, (fleet, vehicles) = state.q, *core.path.kernel, core.kernel
     a3 = act.reshape(w, n, 2).astype(np.float64)
-    v1, v1_dot = core._leader(state.t)
-    layout, low, high = core._layouts[False]
+    v1, v1_dot = core.leader(state.t)
+    layout = core.observation_layout(False)
     cmd = np.zeros((w, n))
     out = [np.empty((SK.QUANTITIES, w, n)), np.empty((SK.EXTRA_ROWS, w, n)),
-           np.empty((7, w, n)), np.empty((w, n)), np.empty(w, dtype=np.bool_),
-           np.empty((w, n, layout.shape[0]), dtype=np.float32)]
+           np.empty((len(TERMS), w, n)), np.empty((w, n)), np.empty(w, dtype=np.bool_),
+           np.empty((w, n, layout.rows.shape[0]), dtype=np.float32)]
     q_out = np.empty_like(q)
 
     def evaluate(rewarded: bool) -> None:
-        SK.evaluate(pf, pi, fs, veh, q, state.steps, v1, v1_dot, False, core._no_meas, False,
-                    core._no_link, core._no_link, a3, rewarded, layout, low, high, out[0],
-                    out[0], *out[1:])
+        SK.evaluate(path, path_index, fleet, vehicles, q, state.steps, v1, v1_dot, False,
+                    SK.NO_MEASUREMENT, False, SK.NO_LINK, SK.NO_LINK, a3, rewarded, *layout,
+                    out[0], out[0], *out[1:])
 
     parts: dict[str, Callable[[], object]] = {
         "SB3 VecEnv step (all of it)": lambda: venv.step(act),
         "FleetCore.advance (one compiled call + numpy around it)":
             lambda: core.advance(state, a3),
         "step_kernel.integrate (RK4 of every vehicle)":
-            lambda: SK.integrate(pf, pi, fs, veh, q, cmd, cmd, False, core._no_meas,
-                                 core._no_drift, q_out),
+            lambda: SK.integrate(path, path_index, fleet, vehicles, q, cmd, cmd, False,
+                                 SK.NO_MEASUREMENT, SK.NO_DRIFT, q_out),
         "step_kernel.evaluate (frame, S7 error, reward, observation)": lambda: evaluate(True),
         "step_kernel.evaluate without the reward": lambda: evaluate(False),
     }

@@ -64,7 +64,7 @@ import numpy as np
 
 from agents.policies import (
     PRETRAINED,
-    PPOPolicy,
+    TrainedPolicy,
     fit_layout,
     load_for,
     load_policy,
@@ -489,7 +489,7 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
                                          f"{name!r}: {exc}") from None
             else:
                 policy = check_spec(r, a.trust)
-            if isinstance(policy, PPOPolicy):
+            if isinstance(policy, TrainedPolicy):
                 loaded.append(f"{r}: {policy.describe()}")
     except ValueError as exc:
         if a.debug:

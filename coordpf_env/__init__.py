@@ -1,10 +1,12 @@
 """coordpf: coordinated path following of nonholonomic vehicles as a multi-agent RL env.
 
 The maths as implemented, with its conventions and where it differs from the paper, is
-written up in ``docs/maths.md`` of the source repository; the ids S1..S7 (and S3a) in
+written up in ``docs/maths.md`` of the source repository; the ids S1..S10 (and S3a) in
 docstrings and comments refer to its sections. Importing the package registers the
-PettingZoo id ``coordpf/CoordPF-v0`` and the Gymnasium ids ``coordpf/Fleet-v0`` and
-``coordpf/SingleVehicle-v0``.
+PettingZoo id ``coordpf/CoordPF-v0`` and the Gymnasium id ``coordpf/Fleet-v0`` (and
+nothing else: presets are built on first use, kernels compiled or loaded on first
+call); ``coordpf/SingleVehicle-v0``, whose other vehicles the reference controller
+drives, is registered by ``baselines`` (``gymnasium.make("baselines:coordpf/SingleVehicle-v0")``).
 """
 
 from coordpf_env.core import FleetCore, FleetState

@@ -17,9 +17,6 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path as FsPath
 from typing import Any, NoReturn
 
-#: extra -> the modules it provides (pyproject.toml [project.optional-dependencies])
-EXTRAS = {"rl": ("torch", "stable_baselines3"), "plot": ("matplotlib",),
-          "tensorboard": ("tensorboard",), "progress": ("tqdm", "rich")}
 #: which ``pip install`` brings a module (tensorboard, tqdm and rich come with [rl])
 INSTALL = {"torch": "rl", "stable_baselines3": "rl", "tensorboard": "rl", "tqdm": "rl",
            "rich": "rl", "matplotlib": "plot"}

@@ -37,13 +37,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from coordpf_env import validate as V
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.jit import equation, where
-from coordpf_env.paths import FloatArray
 from coordpf_env.validate import Instance, Number, Optional, Vector, spec, validate_fields
 
 _NONNEG_SPEED = Number(0.0, V.SPEED_MAX, unit="m/s")
@@ -88,9 +88,6 @@ def normals(key: np.ndarray, stream: int, counter: np.ndarray, size: int) -> Flo
     return np.sqrt(-2.0 * np.log(u[:, :size])) * np.cos(2.0 * math.pi * u[:, size:])
 
 
-# stream ids: one per use, so that no two uses share draws
-_S_SENSE, _S_CURRENT, _S_CURRENT0, _S_LINK = 1, 2, 3, 4
-
 
 # --------------------------------------------------------------------------- S8a currents
 # The fields as functions of numbers or arrays: the one home of each field's equation,
@@ -129,8 +126,29 @@ def vortex_velocity(x: FloatArray, y: FloatArray, scale: float, a: float, rc: fl
     return -sign * per_r * dy, sign * per_r * dx
 
 
+@equation
+def field_velocity(kind: int, x: FloatArray, y: FloatArray, speed: FloatArray,
+                   direction: FloatArray, params: np.ndarray, at: int
+                   ) -> tuple[FloatArray, FloatArray]:
+    """w at (x, y) of the field ``kind`` whose :meth:`Current.kernel_params` are
+    ``params[at:]``, (speed, direction) the world's uniform drift: the compiled step's
+    one dispatch on the field."""
+    p = params
+    if kind == SHEAR:
+        return shear_velocity(x, y, p[at], p[at + 1], p[at + 2], p[at + 3], p[at + 4],
+                              p[at + 5], p[at + 6])
+    if kind == VORTEX:
+        return vortex_velocity(x, y, p[at], p[at + 1], p[at + 2], p[at + 3], p[at + 4],
+                               p[at + 5])
+    return uniform_velocity(speed, direction)
+
+
 class Current:
-    """A water velocity field w(x, y, t) in {I} [m/s] (S8a)."""
+    """A water velocity field w(x, y, t) in {I} [m/s] (S8a); uniform unless a field says
+    otherwise (its :meth:`kernel_params` and :meth:`velocity`)."""
+
+    #: how many parameters :meth:`kernel_params` gives (the compiled step's slots)
+    KERNEL_SIZE: ClassVar[int] = 0
 
     def max_speed(self) -> float:
         """An upper bound of |w| [m/s] (for the observation and position bounds)."""
@@ -143,7 +161,7 @@ class Current:
     def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
                  direction: FloatArray) -> tuple[FloatArray, FloatArray]:
         """w at positions (W, N) given this world's (W, 1) drift ``speed``/``direction``."""
-        raise NotImplementedError  # pragma: no cover - abstract
+        return uniform_velocity(speed, direction)
 
 
 @dataclass(frozen=True)
@@ -158,10 +176,6 @@ class ConstantCurrent(Current):
 
     def max_speed(self) -> float:
         return self.speed
-
-    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
-                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return uniform_velocity(speed, direction)
 
 
 @dataclass(frozen=True)
@@ -188,10 +202,6 @@ class GaussMarkovCurrent(Current):
     def max_speed(self) -> float:
         return self.speed + 5.0 * self.speed_std  # 5 sigma: exceeded with probability < 1e-6
 
-    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
-                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return uniform_velocity(speed, direction)
-
 
 @dataclass(frozen=True)
 class ShearCurrent(Current):
@@ -205,6 +215,8 @@ class ShearCurrent(Current):
                                                                unit="1/s")))
     origin: tuple[float, float] = field(default=(0.0, 0.0), metadata=spec(_POINT))
     max_flow: float = field(default=1.0, metadata=spec(_NONNEG_SPEED))
+
+    KERNEL_SIZE: ClassVar[int] = 7
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -239,6 +251,7 @@ class VortexCurrent(Current):
 
     #: alpha of the Lamb-Oseen profile: r = rc maximises (1 - exp(-alpha r^2/rc^2)) / r
     ALPHA = 1.25643
+    KERNEL_SIZE: ClassVar[int] = 6
 
     def __post_init__(self) -> None:
         validate_fields(self)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.jit import equation, where
-from coordpf_env.paths import FloatArray
 
 TWO_OVER_PI = 2.0 / np.pi
 

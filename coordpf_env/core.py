@@ -10,15 +10,19 @@ Dynamics (one vector field for every vehicle):
     x' = v cos psi,  y' = v sin psi,  psi' = r,  v' = a,          (S1)
     sigma' = s_dot / (1 - d_i kappa(sigma)),  s_dot = k1 s_e + v cos psi_e   (S2, S3)
 integrated by fixed-step RK4 with the command held over the control period,
-``substeps`` sub-steps per period. Commands are clipped to the limits; v is kept in
-[0, v_max] (the acceleration is cut at a bound it pushes against). The dynamic models
-of S9 have their own rates and speed bounds (:mod:`coordpf_env.vehicles`).
+``substeps`` sub-steps per period; v is kept in [0, v_max] (the acceleration is cut at
+a bound it pushes against). The dynamic models of S9 have their own rates and speed
+bounds (:mod:`coordpf_env.vehicles`).
 
-The per-vehicle work runs compiled (:mod:`coordpf_env.step_kernel`): this class holds
-the state, the bounds and the per-step numpy bookkeeping of the S8 conditions, and
-calls the kernels. Every method takes the leading (worlds, vehicles) shape; the
-single-world PettingZoo env, the Gymnasium adapters and the SB3 vector env are views
-of this.
+Actions come in normalised, (W, N, 2) in [-1, 1] (:mod:`coordpf_env.actions`): the
+compiled step clips them, passes them through the S8c actuator and scales them to the
+physical commands, so physical commands exist only inside the step and in what it
+reports (:class:`Commands`). The per-vehicle work runs compiled
+(:mod:`coordpf_env.step_kernel`): this class holds the state, the bounds and the
+per-step numpy bookkeeping of the S8 conditions, and calls the kernels; its
+:meth:`FleetCore.evaluate` is the one producer of frames and observations. Every
+method takes the leading (worlds, vehicles) shape; the single-world PettingZoo env,
+the Gymnasium adapters and the vector envs are views of this.
 """
 
 from __future__ import annotations
@@ -26,25 +30,25 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from coordpf_env import step_kernel as SK
-from coordpf_env.observation import MINIMAL_NAMES, OBS_NAMES, Obs, observation_extras, pack
-from coordpf_env.offset import OffsetPath, min_stretch, offset_sample
-from coordpf_env.paths import FloatArray
+from coordpf_env.actions import input_scale
+from coordpf_env.arraytypes import BoolArray, Float32Array, FloatArray, IntArray
+from coordpf_env.observation import MINIMAL_NAMES, OBS_NAMES, Obs, observation_extras
+from coordpf_env.offset import OffsetPath, OffsetSample, min_stretch, offset_sample
 from coordpf_env.realised import Aux, Measurement, RealisedConditions
-from coordpf_env.reward import SCALES, TERMS, max_penalty
+from coordpf_env.reward import PENALTIES, TERMS, max_penalty
 from coordpf_env.scenario import FixedStart, RandomStart, Scenario
 from coordpf_env.speed import ConstantSpeed
 from coordpf_env.validate import WORLDS_MAX, Integer, check
-from coordpf_env.vehicles import AUV3DOF, Kinematic
+from coordpf_env.vehicles import Kinematic
 
-X, Y, PSI, V, SIGMA = range(5)  # rows of FleetState.q
-R, SWAY = 5, 6  # rows the dynamic models add (S9): yaw rate (both), sway speed (AUV)
-#: quantity row (step_kernel) of every observation field, in Obs order
-QUANTITY_ROW = {name: k for k, name in enumerate(Obs._fields)}
+#: rows of FleetState.q: x, y, psi, v, sigma, then the rows the dynamic models add (S9):
+#: yaw rate (both), sway speed (AUV)
+X, Y, PSI, V, SIGMA, R, SWAY = SK.X, SK.Y, SK.PSI, SK.V, SK.SIGMA, SK.R, SK.SWAY
 #: Observation bound on |delta_s| for open paths [m] (closed paths: half a lap).
 DELTA_S_BOUND_OPEN = 100.0
 
@@ -105,15 +109,58 @@ class Frame(NamedTuple):
     measured: Obs  # what the agent observes (S8b/S8d); ``obs`` itself without conditions
     formation_error: FloatArray  # S7 geometric formation error (W, N) [m]
 
+    def splice(self, worlds: np.ndarray, fresh: Frame) -> Frame:
+        """This frame with rows ``worlds`` taken from ``fresh`` (one row per world: e.g. the
+        first frame of restarted worlds); a new frame, this one unchanged."""
+        def put(mine: Any, theirs: Any) -> Any:
+            if mine is None or theirs is None:
+                return None
+            out = mine.copy()
+            out[worlds] = theirs
+            return out
+
+        def put_obs(mine: Obs, theirs: Obs) -> Obs:
+            return Obs(*(put(a, b) for a, b in zip(mine, theirs, strict=True)))
+
+        obs = put_obs(self.obs, fresh.obs)
+        measured = obs if self.measured is self.obs else put_obs(self.measured, fresh.measured)
+        x, y, theta, sx, sy = (put(a, b) for a, b in zip(self[1:6], fresh[1:6], strict=True))
+        return Frame(obs, x, y, theta, sx, sy, measured,
+                     put(self.formation_error, fresh.formation_error))
+
 
 class Evaluation(NamedTuple):
-    """A frame with the reward and the observation of the step that led to it."""
+    """A state's frame, its observation and the reward of the step that led to it."""
 
     frame: Frame
-    obs: np.ndarray  # (W, N, D) float32, the clipped measured quantities
-    terms: FloatArray  # (7, W, N) the reward's terms, in coordpf_env.reward.TERMS order
+    obs: Float32Array  # (W, N, D) the clipped measured quantities
+    terms: FloatArray  # (len(TERMS), W, N) the reward's terms, in coordpf_env.reward.TERMS order
     reward: FloatArray  # (W, N)
-    terminated: np.ndarray  # (W,) bool
+    terminated: BoolArray  # (W,)
+
+
+class Commands(NamedTuple):
+    """What the action rule made of one step's normalised actions (W, N)."""
+
+    action: FloatArray  # (W, N, 2) the clipped normalised action (what the reward charges)
+    clipped: IntArray  # (W, N) action components that were outside [-1, 1]
+    accel: FloatArray  # (W, N) the applied physical commands (after the S8c actuator;
+    yaw_rate: FloatArray  # S9: force [N], torque [N m])
+
+
+class ObservationLayout(NamedTuple):
+    """An observation layout as the compiled evaluation reads it."""
+
+    rows: IntArray  # (D,) the quantity row (step_kernel.ROW) of each entry
+    low: FloatArray  # (D,) float32-exact bounds
+    high: FloatArray
+
+
+class KernelConstants(NamedTuple):
+    """A fleet's constants as the compiled step reads them."""
+
+    fleet: FloatArray  # laid out by step_kernel.FLEET
+    vehicles: FloatArray  # (step_kernel.VEHICLE_ROWS.size, N)
 
 
 class FleetCore:
@@ -156,8 +203,7 @@ class FleetCore:
         self.kinematic = isinstance(self.vehicle, Kinematic)
         self.rows = 5 + len(self.vehicle.extra_rows)
         #: physical magnitude of the two normalised action components
-        self.input_max = ((self.a_max, self.r_max) if self.kinematic
-                          else self.vehicle.input_bounds())
+        self.input_max = input_scale(scenario)
         self._speed_bounds()
         low, high = self._observation_bounds()
         #: float32-exact observation bounds of the full layout (len(obs_names),)
@@ -166,31 +212,38 @@ class FleetCore:
         self._fixed_sigma = (self._project_fixed_start(scenario.start)
                              if isinstance(scenario.start, FixedStart) else None)
         self.kernel = self._kernel_constants()
-        # (quantity rows, low, high) of the full (False) and the minimal (True) layout
-        rows = np.array([QUANTITY_ROW[n] for n in self.obs_names], dtype=np.int64)
+        rows = np.array([SK.ROW[n] for n in self.obs_names], dtype=np.int64)
         mi = self.minimal_index
-        self._layouts = {False: (rows, self.obs_low.copy(), self.obs_high.copy()),
-                         True: (rows[mi].copy(), self.obs_low[mi].copy(), self.obs_high[mi].copy())}
-        self._no_meas = np.zeros((5, 1, 1))
-        self._no_drift = np.zeros((1, 2))
-        self._no_link = np.zeros((1, 1))
-        self._no_action = np.zeros((1, 1, 2))
+        self._layouts = {False: ObservationLayout(rows, self.obs_low.copy(), self.obs_high.copy()),
+                         True: ObservationLayout(rows[mi].copy(), self.obs_low[mi].copy(),
+                                                 self.obs_high[mi].copy())}
         self._constant_leader: dict[int, tuple[FloatArray, FloatArray]] = {}
 
-    def _kernel_constants(self) -> tuple[np.ndarray, np.ndarray]:
-        """(fs, veh): the constants the compiled step reads (``step_kernel.fleet_arrays``)."""
+    def observation_layout(self, minimal: bool = False) -> ObservationLayout:
+        """The full (or ``minimal``) observation layout the compiled evaluation reads."""
+        return self._layouts[minimal]
+
+    def _kernel_constants(self) -> KernelConstants:
+        """The constants the compiled step reads (:data:`~coordpf_env.step_kernel.FLEET`,
+        :data:`~coordpf_env.step_kernel.VEHICLE_ROWS`)."""
         sc = self.scenario
-        model = (SK.KINEMATIC if self.kinematic else SK.AUV if isinstance(self.vehicle, AUV3DOF)
-                 else SK.UNICYCLE)
         current = sc.conditions.current if sc.conditions is not None else None
         kind, cp = current.kernel_params() if current is not None else (0, [])
-        return SK.fleet_arrays(
-            model, [] if self.kinematic else self.vehicle.kernel_params(), sc.dt / sc.substeps,
-            sc.substeps, sc.k1, sc.k_v, self.v_max, self.theta0, sc.corridor, sc.max_steps,
-            self.lap is not None, [float(getattr(sc.reward, t)) for t in TERMS[:6]],
-            [SCALES[t] for t in TERMS[:5]], max_penalty(sc.reward), kind, cp, self.d, self.b,
-            self.follower, self.lap if self.lap is not None else np.zeros(self.n),
-            self.input_max)
+        lag, rate = self.realised.actuator() if self.realised is not None else (0.0, 0.0)
+        fleet = SK.FLEET.pack({
+            "model": self.vehicle.code, "substep": sc.dt / sc.substeps,
+            "substeps": sc.substeps, "target_gain": sc.k1, "coordination_gain": sc.k_v,
+            "v_max": self.v_max, "theta0": self.theta0, "corridor": sc.corridor,
+            "max_steps": sc.max_steps, "closed": float(self.lap is not None),
+            "input_max": self.input_max, "lag_gain": lag, "rate_step": rate,
+            "weights": [float(getattr(sc.reward, t)) for t in TERMS[:len(PENALTIES) + 1]],
+            "scales": [p.scale for p in PENALTIES], "max_penalty": max_penalty(sc.reward),
+            "current": kind, "vehicle_params": self.vehicle.kernel_params(),
+            "current_params": cp})
+        vehicles = SK.VEHICLE_ROWS.pack_rows(
+            {"offset": self.d, "slot": self.b, "follower": self.follower,
+             "lap": self.lap if self.lap is not None else np.zeros(self.n)}, self.n)
+        return KernelConstants(fleet, vehicles)
 
     def _speed_bounds(self) -> None:
         """The speed bounds every box is derived from (S1; S9: the model's
@@ -214,7 +267,7 @@ class FleetCore:
         surge = b.speed + b.speed_rate * h
         self.surge_range = (-surge, surge)  # a reversing thrust drives it backwards
         self.model_bounds = {"r": b.yaw_rate + b.yaw_accel * h, "beta": math.pi}
-        if isinstance(self.vehicle, AUV3DOF):
+        if "sway" in self.vehicle.extra_rows:
             sway = b.sway + b.sway_rate * h
             self.model_bounds["sway"] = sway
             self.ground_speed = math.hypot(surge, sway)
@@ -265,99 +318,120 @@ class FleetCore:
         state.assign(mask, self.initial_state(rng, k))
 
     # ------------------------------------------------------------------ geometry
-    def targets(self, sigma: FloatArray):  # -> OffsetSample
+    def targets(self, sigma: FloatArray) -> OffsetSample:
         """Each vehicle's own-path geometry at baseline arc lengths ``sigma`` (W, N)."""
         return offset_sample(self.path.evaluate(sigma), sigma, self.d, self.theta0)
 
     # ------------------------------------------------------------------ dynamics
     def derivative(self, q: FloatArray, accel: FloatArray, yaw_rate: FloatArray,
                    aux: Aux | None = None, sensed: Measurement | None = None) -> FloatArray:
-        """The vector field dq/dt (rows, W, N) at state rows ``q`` under held commands (S1:
-        acceleration and yaw rate; S9: force and torque), as each RK4 stage of
-        :meth:`step` evaluates it (the compiled :func:`coordpf_env.step_kernel.derivative`).
+        """The vector field dq/dt (rows, W, N) at state rows ``q`` under held physical
+        commands (S1: acceleration and yaw rate; S9: force and torque), as each RK4 stage
+        of :meth:`step` evaluates it (the compiled :func:`coordpf_env.step_kernel.derivative`).
 
         ``aux``: the conditions' state, for the current (S8a); ``sensed``: measurement
         errors held over the step (S8b: the on-board rabbit integrates measured errors).
         """
         qq = np.ascontiguousarray(q, dtype=np.float64)
-        a, r = self._commands(qq.shape[1:], accel, yaw_rate)
+        shape = qq.shape[1:]
+        a = np.ascontiguousarray(np.broadcast_to(accel, shape), dtype=np.float64)
+        r = np.ascontiguousarray(np.broadcast_to(yaw_rate, shape), dtype=np.float64)
         out = np.empty_like(qq)
-        drift = (self.realised.drift(aux, qq.shape[1])
-                 if self.realised is not None and self.realised.current_field is not None
-                 and aux is not None else self._no_drift)
-        fs, veh = self.kernel
-        if drift is self._no_drift:  # no drift given: the field without its current
-            fs = fs.copy()
-            fs[SK.CURRENT] = 0.0
-        SK.derivative(*self.path.kernel, fs, veh, qq, a, r, sensed is not None,
+        fleet, vehicles = self.kernel
+        if (self.realised is not None and self.realised.current_field is not None
+                and aux is not None):
+            drift = self.realised.drift(aux, shape[0])
+        else:  # no drift given: the field without its current
+            drift = SK.NO_DRIFT
+            fleet = fleet.copy()
+            fleet[SK.CURRENT] = 0.0
+        SK.derivative(*self.path.kernel, fleet, vehicles, qq, a, r, sensed is not None,
                       self._measurement(sensed), drift, out)
         return out
-
-    def _commands(self, shape: tuple[int, ...], c0: FloatArray, c1: FloatArray
-                  ) -> tuple[FloatArray, FloatArray]:
-        """Commands as contiguous float64 arrays of the batch ``shape``."""
-        return (np.ascontiguousarray(np.broadcast_to(c0, shape), dtype=np.float64),
-                np.ascontiguousarray(np.broadcast_to(c1, shape), dtype=np.float64))
 
     def _measurement(self, m: Measurement | None) -> FloatArray:
         """The kernels' (5, W, N) measurement errors: x, y, cos e_psi, sin e_psi, v."""
         if m is None:
-            return self._no_meas
+            return SK.NO_MEASUREMENT
         return np.stack([m.x, m.y, m.cos_psi, m.sin_psi, m.v])
 
-    def step(self, state: FleetState, accel: FloatArray, yaw_rate: FloatArray) -> FleetState:
-        """Advance every world by one control period (RK4, command held). Returns a new state.
+    def step(self, state: FleetState, action: FloatArray) -> tuple[FleetState, Commands]:
+        """Advance every world by one control period under the normalised ``action``
+        (W, N, 2) (RK4, command held): the new state and what acted.
 
-        With operating conditions (S8) the clipped command passes the actuator (S8c;
-        ``aux["applied"]`` then holds the applied normalised command), the integration
-        sees the current and the held measurement (S8a, S8b), and the conditions
-        advance to the new boundary (S8a, S8d). For a dynamic model (S9) ``accel``,
-        ``yaw_rate`` are its force and torque. The vehicle-steps run in the compiled
-        :func:`coordpf_env.step_kernel.integrate`.
+        The compiled :func:`coordpf_env.step_kernel.step` clips the action, passes it
+        through the actuator (S8c; ``aux["applied"]`` then holds the applied normalised
+        command) and scales it (S1: acceleration, yaw rate; S9: force, torque); the
+        integration sees the current and the held measurement (S8a, S8b); then the
+        conditions advance to the new boundary (S8a, S8d).
         """
-        m0, m1 = self.input_max
-        shape = state.q.shape[1:]
-        a, r = self._commands(shape, np.clip(accel, -m0, m0), np.clip(yaw_rate, -m1, m1))
-        rc = self.realised
-        aux, sensed, drift = state.aux, None, self._no_drift
-        if rc is not None:
-            a, r, aux, sensed = self._conditions(state, a, r)
-            if rc.current_field is not None:
-                drift = rc.drift(aux, shape[0])
         q = np.ascontiguousarray(state.q)
+        w, n = q.shape[1], q.shape[2]
+        act = np.empty((w, n, 2))
+        a, r = np.empty((w, n)), np.empty((w, n))
+        clipped = np.empty((w, n), dtype=np.int64)
         out = np.empty_like(q)
-        SK.integrate(*self.path.kernel, *self.kernel, q, a, r, sensed is not None,
-                     self._measurement(sensed), drift, out)
         t, steps = state.t + self.scenario.dt, state.steps + 1
-        if rc is not None:
-            aux = rc.advance(aux, t, steps, out[SIGMA][:, 0])
-        return FleetState(out, t, steps, aux)
-
-    def _conditions(self, state: FleetState, c0: FloatArray, c1: FloatArray
-                    ) -> tuple[FloatArray, FloatArray, Aux, Measurement | None]:
-        """The operating conditions over one step (S8): the clipped physical command
-        (c0, c1) through the actuator (S8c), the new aux and the held measurement errors
-        (S8b)."""
+        action = np.ascontiguousarray(action, dtype=np.float64)
         rc = self.realised
-        assert rc is not None
+        if rc is None:
+            SK.step(*self.path.kernel, *self.kernel, q, action, False, act, False,
+                    SK.NO_MEASUREMENT, SK.NO_DRIFT, act, act, a, r, clipped, out)
+            return FleetState(out, t, steps, state.aux), Commands(act, clipped, a, r)
         aux = dict(state.aux)
-        if rc.actuation is not None:
-            m0, m1 = self.input_max
-            u = rc.actuate(aux, np.stack([c0 / m0, c1 / m1], axis=-1))
-            c0, c1 = self._commands(c0.shape, u[..., 0] * m0, u[..., 1] * m1)
-        return c0, c1, aux, rc.measurement_noise(aux, state.steps)
+        actuated = rc.actuation is not None
+        before = np.ascontiguousarray(aux["applied"]) if actuated else act
+        applied = np.empty((w, n, 2)) if actuated else act
+        m = rc.measurement_noise(aux, state.steps)
+        drift = rc.drift(aux, w) if rc.current_field is not None else SK.NO_DRIFT
+        SK.step(*self.path.kernel, *self.kernel, q, action, actuated, before, m is not None,
+                self._measurement(m), drift, act, applied, a, r, clipped, out)
+        if actuated:
+            aux["applied"] = applied
+        aux = rc.advance(aux, t, steps, out[SIGMA][:, 0])
+        return FleetState(out, t, steps, aux), Commands(act, clipped, a, r)
 
-    # ------------------------------------------------------------------ observation
-    def frame(self, state: FleetState) -> Frame:
-        """Errors (S2), coordination (S4), reference speeds and the S7 formation error at
-        the current state (:meth:`evaluate` without the reward)."""
-        return self.evaluate(state).frame
+    def advance(self, state: FleetState, action: FloatArray, minimal: bool = False
+                ) -> tuple[FleetState, Commands, Evaluation]:
+        """One task step: :meth:`step` under the normalised ``action`` (W, N, 2), then
+        :meth:`evaluate` of the new state with the reward of the clipped action. The
+        ideal world (no S8 conditions) does both in one compiled call
+        (:func:`coordpf_env.step_kernel.advance`).
 
+        Returns (the new state, what acted, the new state's evaluation).
+        """
+        if self.realised is not None:
+            new, cmd = self.step(state, action)
+            return new, cmd, self.evaluate(new, cmd.action, minimal)
+        q = np.ascontiguousarray(state.q)
+        w, n = q.shape[1], q.shape[2]
+        t, steps = state.t + self.scenario.dt, state.steps + 1
+        v1, v1_dot = self.leader(t)
+        layout = self._layouts[minimal]
+        act = np.empty((w, n, 2))
+        a, r = np.empty((w, n)), np.empty((w, n))
+        clipped = np.empty((w, n), dtype=np.int64)
+        out = np.empty_like(q)
+        truth = np.empty((SK.QUANTITIES, w, n))
+        extra = np.empty((SK.EXTRA_ROWS, w, n))
+        terms = np.empty((len(TERMS), w, n))
+        reward = np.empty((w, n))
+        terminated = np.empty(w, dtype=np.bool_)
+        obs = np.empty((w, n, layout.rows.shape[0]), dtype=np.float32)
+        SK.advance(*self.path.kernel, *self.kernel, q, steps,
+                   np.ascontiguousarray(action, dtype=np.float64), v1, v1_dot, *layout, act, a,
+                   r, clipped, out, truth, extra, terms, reward, terminated, obs)
+        ev = Evaluation(self._frame(truth, truth, extra), obs, terms, reward, terminated)
+        return FleetState(out, t, steps, state.aux), Commands(act, clipped, a, r), ev
+
+    # ------------------------------------------------------------------ evaluation
     def evaluate(self, state: FleetState, action: FloatArray | None = None,
                  minimal: bool = False) -> Evaluation:
         """The frame at ``state``, its observation and, given the clipped normalised
         ``action`` (W, N, 2) that led to it, the reward's terms; one compiled pass
-        (:func:`coordpf_env.step_kernel.evaluate`).
+        (:func:`coordpf_env.step_kernel.evaluate`), the one producer of frames and
+        observations. Evaluate only the worlds you need: each world's evaluation is
+        its own, so that of a few restarted worlds is that of their own state.
 
         A dynamic model's errors are those of its flow frame (S9: course psi_W = psi +
         beta and total speed v_t in place of psi and v), and its observation carries
@@ -370,10 +444,10 @@ class FleetCore:
         """
         q = np.ascontiguousarray(state.q)
         w, n = q.shape[1], q.shape[2]
-        v1, v1_dot = self._leader(state.t)  # the leader's desired speed and its rate (S4)
+        v1, v1_dot = self.leader(state.t)  # the leader's desired speed and its rate (S4)
         rc = self.realised
         sensed = linked = False
-        meas, sigma_hat, aoi = self._no_meas, self._no_link, self._no_link
+        meas, sigma_hat, aoi = SK.NO_MEASUREMENT, SK.NO_LINK, SK.NO_LINK
         if rc is not None:
             m = rc.measurement_noise(state.aux, state.steps)
             if m is not None:
@@ -387,17 +461,22 @@ class FleetCore:
         terms = np.empty((len(TERMS), w, n))
         reward = np.empty((w, n))
         terminated = np.empty(w, dtype=np.bool_)
-        layout, low, high = self._layouts[minimal]
-        obs = np.empty((w, n, layout.shape[0]), dtype=np.float32)
+        layout = self._layouts[minimal]
+        obs = np.empty((w, n, layout.rows.shape[0]), dtype=np.float32)
         rewarded = action is not None
         act = (np.ascontiguousarray(action, dtype=np.float64) if rewarded
-               else self._no_action)
+               else SK.NO_ACTION)
         SK.evaluate(*self.path.kernel, *self.kernel, q, state.steps, v1, v1_dot, sensed, meas,
-                    linked, sigma_hat, aoi, act, rewarded, layout, low, high, truth, measured,
-                    extra, terms, reward, terminated, obs)
+                    linked, sigma_hat, aoi, act, rewarded, *layout, truth, measured, extra,
+                    terms, reward, terminated, obs)
         return Evaluation(self._frame(truth, measured, extra), obs, terms, reward, terminated)
 
-    def _leader(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def frame(self, state: FleetState) -> Frame:
+        """The frame at ``state`` (:meth:`evaluate`'s): errors (S2), coordination (S4),
+        reference speeds, targets, slots and the S7 formation error."""
+        return self.evaluate(state).frame
+
+    def leader(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
         """v_1^d(t) and its rate at times ``t`` (W,), as contiguous (W,) arrays (S4)."""
         w = t.shape[0]
         cached = self._constant_leader.get(w)
@@ -414,58 +493,16 @@ class FleetCore:
 
     def _frame(self, truth: FloatArray, measured: FloatArray, extra: FloatArray) -> Frame:
         """The :class:`Frame` views of the kernels' quantity and extra rows."""
-        fields = {name: truth[QUANTITY_ROW[name]] for name in self.vehicle.obs_fields}
+        fields = {name: truth[SK.ROW[name]] for name in self.vehicle.obs_fields}
         true_obs = Obs(**dict(zip(OBS_NAMES, truth, strict=False)), **fields)
         if measured is truth:
             seen = true_obs
         else:
             if "aoi" in self.extras:
-                fields["aoi"] = measured[QUANTITY_ROW["aoi"]]
+                fields["aoi"] = measured[SK.ROW["aoi"]]
             seen = Obs(**dict(zip(OBS_NAMES, measured, strict=False)), **fields)
         return Frame(true_obs, extra[0], extra[1], extra[2], extra[3], extra[4], seen,
                      extra[5])
-
-    def advance(self, state: FleetState, action: FloatArray, minimal: bool = False
-                ) -> tuple[FleetState, Evaluation, FloatArray, FloatArray, FloatArray,
-                           np.ndarray]:
-        """One task step of the ideal world (no S8 conditions) in one compiled call
-        (:func:`coordpf_env.step_kernel.advance`): the normalised ``action`` (W, N, 2)
-        clipped, scaled, integrated (:meth:`step`), and the new state evaluated
-        (:meth:`evaluate`).
-
-        Returns (new state, its evaluation, the clipped action (W, N, 2), the physical
-        commands (W, N) x 2, the count of clipped components (W, N)).
-        """
-        assert self.realised is None, "advance() is the ideal world's step"
-        q = np.ascontiguousarray(state.q)
-        w, n = q.shape[1], q.shape[2]
-        t, steps = state.t + self.scenario.dt, state.steps + 1
-        v1, v1_dot = self._leader(t)
-        layout, low, high = self._layouts[minimal]
-        act = np.empty((w, n, 2))
-        a, r = np.empty((w, n)), np.empty((w, n))
-        clipped = np.empty((w, n), dtype=np.int64)
-        out = np.empty_like(q)
-        truth = np.empty((SK.QUANTITIES, w, n))
-        extra = np.empty((SK.EXTRA_ROWS, w, n))
-        terms = np.empty((len(TERMS), w, n))
-        reward = np.empty((w, n))
-        terminated = np.empty(w, dtype=np.bool_)
-        obs = np.empty((w, n, layout.shape[0]), dtype=np.float32)
-        SK.advance(*self.path.kernel, *self.kernel, q, steps,
-                   np.ascontiguousarray(action, dtype=np.float64), v1, v1_dot, layout, low,
-                   high, act, a, r, clipped, out, truth, extra, terms, reward, terminated, obs)
-        ev = Evaluation(self._frame(truth, truth, extra), obs, terms, reward, terminated)
-        return FleetState(out, t, steps, state.aux), ev, act, a, r, clipped
-
-    def formation_error(self, state: FleetState, frame: Frame) -> FloatArray:
-        """S7 geometric formation error (W, N) [m] of the state ``frame`` was computed from
-        (:attr:`Frame.formation_error`), independent of the targets.
-
-        Followers: distance to the formation slot defined by the leader's target.
-        Leader: distance to its own path (local projection, Newton from its target).
-        """
-        return frame.formation_error
 
     # ------------------------------------------------------------------ episode
     def truncated(self, state: FleetState) -> np.ndarray:
@@ -578,34 +615,3 @@ class FleetCore:
             xy = np.stack([own.x, own.y])
             lo, hi = np.minimum(lo, xy.min(axis=1)), np.maximum(hi, xy.max(axis=1))
         return lo, hi, spacing
-
-    def observe(self, frame: Frame, minimal: bool = False) -> np.ndarray:
-        """The agents' observation (W, N, D) float32 of ``frame.measured``, clipped to
-        :attr:`obs_low`/:attr:`obs_high`.
-
-        Layout :attr:`obs_names` (D = OBS_DIM plus the extras); ``minimal`` keeps
-        :attr:`minimal_names` (s_e, y_e, psi_e, delta_s, then the extras).
-        """
-        if minimal:
-            arr = pack(frame.measured, self.minimal_names)
-            np.clip(arr, self.obs_low[self.minimal_index], self.obs_high[self.minimal_index],
-                    out=arr)
-        else:
-            arr = pack(frame.measured, self.obs_names)
-            np.clip(arr, self.obs_low, self.obs_high, out=arr)
-        return arr.astype(np.float32)
-
-    # ------------------------------------------------------------------ actions
-    def scale_action(self, action: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Normalised action (..., 2) in [-1, 1] -> physical (a [m/s^2], r [rad/s]); a
-        dynamic model's (force [N], torque [N m]) (S9)."""
-        if not self.kinematic:
-            return action[..., 0] * self.input_max[0], action[..., 1] * self.input_max[1]
-        return action[..., 0] * self.a_max, action[..., 1] * self.r_max
-
-    def normalise_command(self, accel: FloatArray, yaw_rate: FloatArray) -> FloatArray:
-        """Physical (a, r) (or a dynamic model's force, torque) -> normalised action (..., 2),
-        clipped to [-1, 1]."""
-        a_max, r_max = self.input_max
-        return np.clip(np.stack([np.asarray(accel) / a_max,
-                                 np.asarray(yaw_rate) / r_max], axis=-1), -1.0, 1.0)

@@ -2,9 +2,10 @@
 
 The env holds a state and a generator; every step rule (action clipping and scaling,
 dynamics, observation, reward, episode end) is :class:`~coordpf_env.task.FleetTask`'s.
-The class docstring of :class:`CoordPFParallelEnv` is assembled below from the
-observation layout (:data:`~coordpf_env.observation.OBS_FIELDS`) and the reward
-module, so the tables cannot drift from the code.
+The class docstring of :class:`CoordPFParallelEnv` is assembled from the observation
+layout (:data:`~coordpf_env.observation.OBS_FIELDS`), the reward module and the info
+schema, so the tables cannot drift from the code; it is built on first read (it
+evaluates the ``paper`` preset's observation bounds), not at import.
 """
 
 from __future__ import annotations
@@ -18,57 +19,21 @@ from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
 from coordpf_env import reward as _reward_module
-from coordpf_env.core import PSI, FleetState, Frame, V, X, Y
-from coordpf_env.infos import add_detail, condition_infos, info_table, reward_infos
+from coordpf_env.actions import ACTION_DIM, check_action, input_scale, normalised_action
+from coordpf_env.core import PSI, V, X, Y
+from coordpf_env.infos import add_detail, info_table
 from coordpf_env.observation import MINIMAL_DIM, OBS_FIELDS
 from coordpf_env.paths import wrap_to_pi
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
 from coordpf_env.scenario import SCENARIOS, Scenario, get_scenario
-from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
-from coordpf_env.validate import (
-    HORIZON_MAX,
-    STEPS_MAX,
-    Flag,
-    Integer,
-    check,
-    check_seed,
-    fail,
-)
+from coordpf_env.task import FleetTask, StepResult
+from coordpf_env.validate import check_seed
+from coordpf_env.vehicles import MODELS
+from coordpf_env.view import TaskView, agent_ids, check_flag, resolve_scenario
 
 ENV_NAME = "coordpf_v0"
-
-
-def agent_ids(n: int) -> list[str]:
-    """Agent ids ``vehicle_0`` (the leader) .. ``vehicle_{n-1}``."""
-    return [f"vehicle_{i}" for i in range(n)]
-
-
-def resolve_scenario(scenario: str | Scenario, max_cycles: int | None,
-                     overrides: dict[str, Any], name: str = "max_cycles") -> Scenario:
-    """The scenario of an env view: a preset or Scenario, field overrides, optional step limit.
-
-    ``max_cycles`` (PettingZoo's name; ``name`` is the caller's, e.g.
-    ``max_episode_steps``) sets the horizon to ``max_cycles * dt``: an integer in
-    [1, 1e7] with ``max_cycles * dt <= 1e6 s``.
-    """
-    if max_cycles is not None:
-        max_cycles = check(name, max_cycles, Integer(1, STEPS_MAX))
-        if "horizon" in overrides:
-            raise ValueError(f"give either {name} ({max_cycles!r}) or horizon "
-                             f"({overrides['horizon']!r}), not both")
-    sc = get_scenario(scenario, **overrides)
-    if max_cycles is not None:
-        horizon = max_cycles * sc.dt
-        if horizon > HORIZON_MAX:
-            raise fail(name, max_cycles, f"sets horizon = {name} * dt = {horizon:g} s, which "
-                                         f"must be <= {HORIZON_MAX:g} s (dt = {sc.dt} s)")
-        sc = get_scenario(sc, horizon=horizon)
-    return sc
-
-
-def check_flag(name: str, value: Any) -> bool:
-    """Raise ValueError unless ``value`` is a bool (``bool`` or ``np.bool_``)."""
-    return bool(check(name, value, Flag()))
+__all__ = ["CoordPFParallelEnv", "ENV_NAME", "agent_ids", "check_flag", "env",
+           "observation_table", "parallel_env", "resolve_scenario"]
 
 
 def observation_table(scenario: str | Scenario = "paper", minimal_obs: bool = False) -> str:
@@ -86,29 +51,16 @@ def observation_table(scenario: str | Scenario = "paper", minimal_obs: bool = Fa
     return "\n".join(rows)
 
 
-class WorldView:
-    """Read-only access to the one world's core state and frame of an env view."""
+class _ClassDoc:
+    """The ParallelEnv's docstring, built on first read (``help``, ``inspect.getdoc``,
+    Sphinx) by :func:`_class_doc`."""
 
-    _state: FleetState | None
-    _frame: Frame | None
-
-    @property
-    def sim_state(self) -> FleetState:
-        """The core state of the one world (after ``reset``)."""
-        if self._state is None:
-            raise RuntimeError("the env has no state yet: call reset() first")
-        return self._state
-
-    @property
-    def frame(self) -> Frame:
-        """Derived quantities of the current state (targets, slots, errors)."""
-        if self._frame is None:
-            raise RuntimeError("the env has no state yet: call reset() first")
-        return self._frame
+    def __get__(self, obj: Any, owner: Any = None) -> str:
+        return _class_doc()
 
 
-class CoordPFParallelEnv(WorldView, ParallelEnv):
-    __doc__ = ""  # assembled after the class, see _class_doc()
+class CoordPFParallelEnv(TaskView, ParallelEnv):
+    __doc__ = _ClassDoc()
 
     metadata: dict[str, Any] = {"name": ENV_NAME, "render_modes": list(RENDER_MODES),
                                 "render_fps": 20, "is_parallelizable": True}
@@ -118,14 +70,11 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
                  info_detail: bool = False, **overrides: Any) -> None:
         self.render_mode = check_render_mode(render_mode)
         self.minimal_obs = check_flag("minimal_obs", minimal_obs)
-        self.info_detail = check_flag("info_detail", info_detail)
-        self.scenario = resolve_scenario(scenario, max_cycles, overrides)
-        self.task = FleetTask(self.scenario, 1, self.minimal_obs)
-        self.metadata = {**type(self).metadata,
-                         "render_fps": max(1, int(round(1.0 / self.scenario.dt)))}
+        self._setup(scenario, overrides, minimal_obs=self.minimal_obs, info_detail=info_detail,
+                    max_steps=max_cycles)
         self._renderer = TaskRenderer(self.scenario, render_mode, self.metadata["render_fps"])
-        n = self.task.n_vehicles
-        self.possible_agents: list[str] = agent_ids(n)
+        n = self.n_vehicles
+        self.possible_agents: list[str] = list(self.agent_ids)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self.observation_spaces = {a: spaces.Box(self.task.obs_low, self.task.obs_high,
@@ -141,11 +90,7 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
                                  self._pose_high.astype(np.float32)]),
             dtype=np.float32)
         self._rng = np.random.default_rng()
-        self._state: FleetState | None = None
-        self._frame: Frame | None = None
-        self._obs: np.ndarray | None = None
         self._clipped_total = np.zeros(n, dtype=np.int64)
-        self.last_step: StepResult | None = None
 
     # ------------------------------------------------------------------ spaces
     def _pose_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -183,11 +128,10 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         state, frame, obs = self.task.reset(self._rng)
-        self._state, self._frame, self._obs = state, frame, obs
+        self._started(state, frame, obs)
         self._clipped_total[:] = 0
-        self.last_step = None
         self.agents = self.possible_agents[:]
-        infos = self._infos(state, frame, None, np.zeros(len(self.agents), dtype=np.int64))
+        infos = self._infos(None)
         if self.render_mode == "human":
             self.render()
         return {a: obs[0, i] for i, a in enumerate(self.agents)}, infos
@@ -245,27 +189,22 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
         rewards = {a: float(res.reward[0, i]) for i, a in enumerate(agents)}
         terminations = dict.fromkeys(agents, term)
         truncations = dict.fromkeys(agents, trunc)
-        infos = self._infos(res.state, res.frame, res.terms, res.clipped[0])
+        infos = self._infos(res)
         if term or trunc:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
 
-    def _infos(self, state: FleetState, frame: Frame, terms: Mapping[str, np.ndarray] | None,
-               clipped: np.ndarray) -> dict[str, dict[str, Any]]:
-        """Per-agent infos, the same keys at reset (``terms`` None: zeros) and every step."""
-        n = len(self.possible_agents)
-        rewards = reward_infos(None if terms is None else {k: v[0] for k, v in terms.items()},
-                               (n,))
-        cond = condition_infos(self.task.core, state)  # S8: realised conditions
+    def _infos(self, res: StepResult | None) -> dict[str, dict[str, Any]]:
+        """Per-agent infos, the same keys at reset (``res`` None: zero terms and counts) and
+        every step: the task's columns of the one world, and the episode's clipped count."""
+        cols = self._columns(res)
+        cols = {"delta_s": cols.pop("delta_s"), "formation_error": cols.pop("formation_error"),
+                "clipped_actions": cols.pop("clipped_actions"),
+                "clipped_actions_total": self._clipped_total[None], **cols}
         # one list per key (tolist() gives Python numbers), then a dict per agent
-        keys = ["delta_s", "formation_error", "clipped_actions", "clipped_actions_total",
-                *rewards, *cond]
-        cols = [frame.obs.delta_s[0].tolist(),
-                self.task.core.formation_error(state, frame)[0].tolist(),
-                np.asarray(clipped, dtype=np.int64).tolist(), self._clipped_total.tolist(),
-                *(v.tolist() for v in rewards.values()), *(v[0].tolist() for v in cond.values())]
-        return {a: add_detail(dict(zip(keys, row, strict=True)), self.info_detail)
-                for a, row in zip(self.possible_agents, zip(*cols, strict=True), strict=True)}
+        rows = zip(*(v[0].tolist() for v in cols.values()), strict=True)
+        return {a: add_detail(dict(zip(cols, row, strict=True)), self.info_detail)
+                for a, row in zip(self.possible_agents, rows, strict=True)}
 
     def follow(self, res: StepResult) -> None:
         """Adopt a task step of this env's world as the env's new state (redraws "human").
@@ -273,7 +212,7 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
         :meth:`step` uses it; so does :func:`~coordpf_env.rollout.rollout`, which runs the
         episode loop on the env's task.
         """
-        self._state, self._frame, self._obs, self.last_step = res.state, res.frame, res.obs, res
+        self._stepped(res)
         self._clipped_total += res.clipped[0]
         if self.render_mode == "human":
             self.render()
@@ -305,15 +244,16 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
         self._renderer.close()
 
     def action_from_command(self, accel: Any, yaw_rate: Any) -> np.ndarray:
-        """Normalised action(s) (..., 2) float32 for physical commands a [m/s^2], r [rad/s].
+        """Normalised action(s) (..., 2) float32 for physical commands: a [m/s^2] and
+        r [rad/s] (S1), or a dynamic model's force [N] and torque [N m] (S9).
 
-        The inverse of the env's action scaling (``core.normalise_command``);
-        commands beyond the vehicle limits are clipped to the box here, so they are
-        not counted as clipped by :meth:`step`. Use it to drive the env with a
-        controller that outputs physical commands:
+        The inverse of the env's action scaling
+        (:func:`~coordpf_env.actions.normalised_action`); commands beyond the bounds are
+        clipped to the box here, so they are not counted as clipped by :meth:`step`.
+        Use it to drive the env with a controller that outputs physical commands:
         ``env.step({a: env.action_from_command(acc[i], r[i]) for i, a in enumerate(env.agents)})``.
         """
-        return self.task.core.normalise_command(accel, yaw_rate).astype(np.float32)
+        return normalised_action(accel, yaw_rate, input_scale(self.scenario))
 
 
 def parallel_env(scenario: str | Scenario = "paper", **kwargs: Any) -> CoordPFParallelEnv:
@@ -336,30 +276,38 @@ def _indent(text: str, n: int = 4) -> str:
 @functools.lru_cache(maxsize=1)
 def _class_doc() -> str:
     reward_doc = (_reward_module.__doc__ or "").strip()
-    return f"""Coordinated path following of N unicycle vehicles, as a PettingZoo ParallelEnv.
+    models = ", ".join(f"``{name}``" for name in MODELS)
+    return f"""Coordinated path following of N nonholonomic vehicles, as a PettingZoo ParallelEnv.
 
 ## Description
 A leader (``vehicle_0``) follows a baseline path; followers ``vehicle_1`` ..
 ``vehicle_{{N-1}}`` follow parallel paths offset along its left normal (SPEC S3) and
-coordinate with the leader through the leader's target position only (S4). Each
-vehicle is a unicycle with speed as a state (S1), tracking its own virtual target
-(S2). Every agent acts at once, every ``dt``; one world of the batched
+coordinate with the leader through the leader's along-path position (S4; under S8d
+a delayed, lossy broadcast of it). Each vehicle tracks its own virtual target (S2);
+the vehicle model is the scenario's (``Scenario.vehicle``: {models}): the kinematic
+unicycle with speed as a state (S1, the default) or a dynamic model driven by force
+and torque (S9). Every agent acts at once, every ``dt``; one world of the batched
 :class:`~coordpf_env.task.FleetTask`.
 
 ## Action Space
-``Box(-1, 1, (2,), float32)`` per agent: (normalised acceleration, normalised yaw
-rate), scaled by the scenario's limits to a = u_0 a_max [m/s^2], r = u_1 r_max
-[rad/s]. Components outside the box are clipped; their count is in
+``Box(-1, 1, (2,), float32)`` per agent: the normalised command (u_0, u_1), scaled
+to the physical one (:func:`~coordpf_env.actions.input_scale`): for the kinematic
+model a = u_0 a_max [m/s^2], r = u_1 r_max [rad/s] (the scenario's limits), for a
+dynamic model F = u_0 force_max [N], N = u_1 torque_max [N m] (the model's bounds);
+under S8c an actuator lag and rate limit act between the command and the vehicle.
+Components outside the box are clipped; their count is in
 ``infos[agent]["clipped_actions"]`` (this step) and ``["clipped_actions_total"]``.
 NaN/inf, bools, a wrong shape, a missing or an unknown agent id raise ``ValueError``
-(:func:`~coordpf_env.task.check_action`, the rule of every view).
+(:func:`~coordpf_env.actions.check_action`, the rule of every view).
 Physical commands go through :meth:`action_from_command`.
 
 ## Observation Space
-``Box(low, high, (D,), float32)`` per agent, D = 10 (D = {MINIMAL_DIM} with
-``minimal_obs=True``: the first four entries, the paper's error space). Values are
-clipped to the bounds, which depend on the scenario; for the ``paper`` preset
-(``observation_table(name)`` prints any preset's):
+``Box(low, high, (D,), float32)`` per agent: the ten quantities below, then the
+scenario's optional fields (``aoi`` under S8d; ``r``, and ``sway`` and ``beta`` for
+the AUV, under S9), so D = 10 to 14 (``observation_names(scenario)``); with
+``minimal_obs=True`` the first {MINIMAL_DIM} (the paper's error space), then the
+optional fields. Values are clipped to the bounds, which depend on the scenario; for
+the ``paper`` preset (``observation_table(name)`` prints any preset's):
 
 {_indent(observation_table("paper"), 0)}
 
@@ -422,4 +370,3 @@ a bad one raises ``ValueError("Scenario.dt = 0.0: must be a finite number in ...
 """
 
 
-CoordPFParallelEnv.__doc__ = _class_doc()

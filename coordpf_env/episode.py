@@ -17,11 +17,12 @@ from typing import Any
 
 import numpy as np
 
-from coordpf_env.core import PSI, FleetCore, FleetState, Frame, V, X, Y
-from coordpf_env.infos import condition_infos
+from coordpf_env.actions import check_action
+from coordpf_env.core import PSI, FleetState, Frame, V, X, Y
+from coordpf_env.infos import InfoSchema
 from coordpf_env.metrics import Trajectory
 from coordpf_env.policy import Policy
-from coordpf_env.task import FleetTask, StepResult, check_action
+from coordpf_env.task import FleetTask, StepResult
 
 #: a command within this fraction of its bound counts as saturated (S7)
 SATURATION_TOL = 1e-6
@@ -38,9 +39,10 @@ class Recorder:
         self.rows: dict[str, list[np.ndarray]] = {k: [] for k in (*self.SAMPLES, *self.COMMANDS)}
         self.conditions: dict[str, list[np.ndarray]] = {}
 
-    def sample(self, core: FleetCore, state: FleetState, frame: Frame,
+    def sample(self, infos: InfoSchema, state: FleetState, frame: Frame,
                world: int | slice = 0) -> None:
-        """Record the state at a step boundary."""
+        """Record the state at a step boundary (``infos``: the task's, for the realised
+        conditions)."""
         r = self.rows
         q = state.q[:, world]
         r["t"].append(state.t[world])
@@ -50,8 +52,8 @@ class Recorder:
             r[name].append(getattr(frame.obs, name)[world].copy())
         r["target_x"].append(frame.target_x[world].copy())
         r["target_y"].append(frame.target_y[world].copy())
-        r["formation_error"].append(core.formation_error(state, frame)[world])
-        for key, value in condition_infos(core, state).items():  # S8: realised conditions
+        r["formation_error"].append(frame.formation_error[world].copy())
+        for key, value in infos.conditions(state).items():  # S8: realised conditions
             self.conditions.setdefault(key, []).append(value[world].copy())
 
     def command(self, res: StepResult, world: int | slice = 0) -> None:
@@ -105,10 +107,9 @@ def run_episodes(task: FleetTask, policy: Policy, state: FleetState,
         One :class:`~coordpf_env.metrics.Trajectory` per world.
     """
     w, n = task.num_worlds, task.n_vehicles
-    frame = task.core.frame(state)
-    obs = task.observe(frame)
+    state, frame, obs = task.start(state)
     rec = Recorder()
-    rec.sample(task.core, state, frame, world=slice(None))
+    rec.sample(task.infos, state, frame, world=slice(None))
     end = np.full(w, -1)  # control steps at each world's episode end
     terminated = np.zeros(w, dtype=bool)
     spare = np.random.default_rng(0)  # draws of the ignored re-started worlds
@@ -123,18 +124,20 @@ def run_episodes(task: FleetTask, policy: Policy, state: FleetState,
         res = task.step(state, np.asarray(action).reshape(w, n, 2))
         k += 1
         rec.command(res, world=slice(None))
-        rec.sample(task.core, res.state, res.frame, world=slice(None))
+        rec.sample(task.infos, res.state, res.frame, world=slice(None))
         if on_step is not None:
             on_step(res)
         done = (res.terminated | res.truncated) & (end < 0)
         end[done] = k
         terminated[done] = res.terminated[done]
-        state, frame, obs = res.state, res.frame, res.obs
+        state, obs = res.state, res.obs
         if res.terminated.any() and (end < 0).any():
-            # keep finished worlds finite (a fresh copy: the records hold views)
+            # keep finished worlds finite (a fresh copy: the records hold views); only the
+            # re-drawn worlds are evaluated
             state = state.copy()
-            task.core.reset_worlds(state, res.terminated, spare)
+            ended = np.flatnonzero(res.terminated)
+            fresh = task.restart(state, ended, task.core.initial_state(spare, ended.size))
+            obs = obs.copy()
+            obs[ended] = fresh.obs
             episode_start = np.repeat(res.terminated, n)  # their rows start afresh
-            frame = task.core.frame(state)
-            obs = task.observe(frame)
     return rec.trajectories(end, terminated)

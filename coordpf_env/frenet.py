@@ -15,8 +15,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.jit import equation
-from coordpf_env.paths import FloatArray, wrap_to_pi
+from coordpf_env.paths import wrap_to_pi
 
 __all__ = [
     "frenet_errors",

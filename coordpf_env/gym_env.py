@@ -5,9 +5,9 @@
   joint action (N * 2,); the reward is the **mean** of the N per-agent rewards, so it
   stays in [-sum(weights), 0] whatever N.
 - :class:`SingleVehicleEnv` (``coordpf/SingleVehicle-v0``): vehicle ``vehicle`` is
-  learned; the others are driven by an injected policy (``others``; the registered
-  id injects the reference controller, :mod:`baselines.envs`) acting on their own
-  observations; the reward is the learned vehicle's.
+  learned; the others are driven by an injected policy (``others``; the id, which
+  :mod:`baselines.envs` registers, injects the reference controller) acting on their
+  own observations; the reward is the learned vehicle's.
 
 Both: step rules, observation bounds and reward are FleetTask's (see
 :class:`~coordpf_env.env.CoordPFParallelEnv` for the tables); ``reset(seed=...)``
@@ -29,14 +29,20 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from coordpf_env.core import FleetState, Frame
-from coordpf_env.env import WorldView, agent_ids, check_flag, resolve_scenario
-from coordpf_env.infos import add_detail, condition_infos, reward_infos
+from coordpf_env.actions import (
+    ACTION_DIM,
+    check_action,
+    check_finite_rows,
+    input_scale,
+    normalised_action,
+)
+from coordpf_env.infos import add_detail, fleet_infos, vehicle_infos
 from coordpf_env.policy import Policy
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
 from coordpf_env.scenario import Scenario
-from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
+from coordpf_env.task import StepResult
 from coordpf_env.validate import Integer, check, check_seed
+from coordpf_env.view import TaskView, check_flag
 
 
 def learned_vehicle_and_others(scenario: Scenario, vehicle: Any,
@@ -44,50 +50,47 @@ def learned_vehicle_and_others(scenario: Scenario, vehicle: Any,
     """Validate the learned vehicle's index and the policy that drives the others.
 
     The env layer holds no controller of its own: the policy of the other vehicles is
-    injected. ``gymnasium.make("coordpf/SingleVehicle-v0")`` and
+    injected. ``gymnasium.make("baselines:coordpf/SingleVehicle-v0")`` and
     :func:`baselines.envs.single_vehicle_env` inject the reference controller.
     """
     vehicle = check("vehicle", vehicle, Integer(0, scenario.n_vehicles - 1))
     if others is None:
         raise ValueError("others must be the policy that drives the other vehicles (predict on "
                          "their (N, D) observations), got None; gymnasium.make("
-                         "'coordpf/SingleVehicle-v0') or baselines.envs.single_vehicle_env(...) "
-                         "inject the reference controller")
+                         "'baselines:coordpf/SingleVehicle-v0') or "
+                         "baselines.envs.single_vehicle_env(...) inject the reference controller")
     if not isinstance(others, Policy):
         raise ValueError(f"others must be a policy with predict(obs), got {others!r}")
     return int(vehicle), others
 
 
-class _TaskView(WorldView, gym.Env[np.ndarray, np.ndarray]):
-    """Shared plumbing: task, state, rendering. Subclasses define spaces and step."""
+def _scalars(info: dict[str, Any]) -> dict[str, Any]:
+    """Numpy scalars as Python numbers (the per-world info of a single-world view)."""
+    return {k: v.item() if isinstance(v, np.generic) else v for k, v in info.items()}
+
+
+class _TaskView(TaskView, gym.Env[np.ndarray, np.ndarray]):
+    """Shared plumbing of the single-world Gymnasium views: rendering, reset, step rules."""
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 20}
 
-    def _setup(self, scenario: str | Scenario, render_mode: str | None, minimal_obs: bool,
-               overrides: dict[str, Any], task_minimal: bool | None = None,
-               info_detail: bool = False) -> None:
+    def _setup_view(self, scenario: str | Scenario, render_mode: str | None,
+                    minimal_obs: bool, overrides: dict[str, Any],
+                    task_minimal: bool | None = None, info_detail: bool = False) -> None:
         self.render_mode = check_render_mode(render_mode)
         self.minimal_obs = check_flag("minimal_obs", minimal_obs)
-        self.info_detail = check_flag("info_detail", info_detail)
-        self.scenario = resolve_scenario(scenario, None, overrides)
-        self.task = FleetTask(self.scenario, 1,
-                              self.minimal_obs if task_minimal is None else task_minimal)
-        self.metadata = {**type(self).metadata,
-                         "render_fps": max(1, int(round(1.0 / self.scenario.dt)))}
+        self._setup(scenario, overrides, info_detail=info_detail,
+                    minimal_obs=self.minimal_obs if task_minimal is None else task_minimal)
         self._renderer = TaskRenderer(self.scenario, render_mode, self.metadata["render_fps"])
-        self._state: FleetState | None = None
-        self._frame: Frame | None = None
-        self._obs: np.ndarray | None = None
-        self.last_step: StepResult | None = None
         self._ended = False  # the episode terminated or was truncated: step() needs reset()
 
     def _reset_task(self, seed: int | None) -> np.ndarray:
         super().reset(seed=check_seed(seed))
-        self._state, self._frame, self._obs = self.task.reset(self.np_random)
-        self.last_step = None
+        self._started(*self.task.reset(self.np_random))
         self._ended = False
         if self.render_mode == "human":
             self.render()
+        assert self._obs is not None
         return self._obs
 
     def _check_live(self) -> None:
@@ -100,8 +103,8 @@ class _TaskView(WorldView, gym.Env[np.ndarray, np.ndarray]):
 
     def _step_task(self, action: np.ndarray) -> StepResult:
         self._check_live()
-        res = self.task.step(self._state, action)  # type: ignore[arg-type]
-        self._state, self._frame, self._obs, self.last_step = res.state, res.frame, res.obs, res
+        res = self.task.step(self.sim_state, action)
+        self._stepped(res)
         self._ended = bool(res.terminated[0] or res.truncated[0])
         if self.render_mode == "human":
             self.render()
@@ -115,8 +118,9 @@ class _TaskView(WorldView, gym.Env[np.ndarray, np.ndarray]):
         self._renderer.close()
 
     def action_from_command(self, accel: Any, yaw_rate: Any) -> np.ndarray:
-        """Normalised action(s) (..., 2) float32 for physical a [m/s^2], r [rad/s] (clipped)."""
-        return self.task.core.normalise_command(accel, yaw_rate).astype(np.float32)
+        """Normalised action(s) (..., 2) float32 for physical commands (S1: a [m/s^2],
+        r [rad/s]; S9: force [N], torque [N m]), clipped to the box."""
+        return normalised_action(accel, yaw_rate, input_scale(self.scenario))
 
 
 class FleetEnv(_TaskView):
@@ -132,18 +136,18 @@ class FleetEnv(_TaskView):
     Observation ``Box((N * D,), float32)``: the per-agent observations of the
     ParallelEnv, vehicle 0 first. Action ``Box(-1, 1, (N * 2,), float32)``: vehicle
     i's normalised (acceleration, yaw rate) at entries 2i, 2i + 1. Reward: mean of
-    the per-agent rewards. ``info``, the same keys at reset and every step:
-    ``delta_s`` (N,) [m], ``formation_error`` (N,) [m], ``agent_rewards`` (N,),
-    ``clipped_actions`` (int, components clipped this step) and ``reward_<term>``
-    (float, each the mean over vehicles); zeros at reset.
+    the per-agent rewards. ``info``, the same keys at reset and every step
+    (:func:`~coordpf_env.infos.fleet_infos`): ``delta_s`` (N,) [m],
+    ``formation_error`` (N,) [m], ``agent_rewards`` (N,), ``clipped_actions`` (int,
+    components clipped this step), ``reward_<term>`` (float, each the mean over
+    vehicles; zeros at reset) and the scenario's condition keys (N,).
     """
 
     def __init__(self, scenario: str | Scenario = "paper", render_mode: str | None = None,
                  minimal_obs: bool = False, info_detail: bool = False,
                  **overrides: Any) -> None:
-        self._setup(scenario, render_mode, minimal_obs, overrides, info_detail=info_detail)
-        n = self.task.n_vehicles
-        self.agent_ids = agent_ids(n)
+        self._setup_view(scenario, render_mode, minimal_obs, overrides, info_detail=info_detail)
+        n = self.n_vehicles
         self.observation_space = spaces.Box(np.tile(self.task.obs_low, n),
                                             np.tile(self.task.obs_high, n), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (n * ACTION_DIM,), dtype=np.float32)
@@ -151,32 +155,24 @@ class FleetEnv(_TaskView):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
         obs = self._reset_task(seed)
-        return obs[0].ravel(), self._info(self.sim_state, self.frame, None)
+        return obs[0].ravel(), self._info(None)
 
-    def _info(self, state: FleetState, frame: Frame, res: StepResult | None) -> dict[str, Any]:
+    def _info(self, res: StepResult | None) -> dict[str, Any]:
         """The fleet's info; ``res`` None (a reset) gives zero rewards and counts."""
-        n = self.task.n_vehicles
-        terms = None if res is None else {k: np.mean(v[0]) for k, v in res.terms.items()}
-        info = {"delta_s": frame.obs.delta_s[0].copy(),
-                "formation_error": self.task.core.formation_error(state, frame)[0],
-                "agent_rewards": np.zeros(n) if res is None else res.reward[0].copy(),
-                "clipped_actions": 0 if res is None else int(np.sum(res.clipped[0])),
-                **{k: float(v) for k, v in reward_infos(terms, ()).items()},
-                **{k: v[0] for k, v in condition_infos(self.task.core, state).items()}}
-        return add_detail(info, self.info_detail)
+        rewards = np.zeros((1, self.n_vehicles)) if res is None else res.reward.copy()
+        info = {k: v[0] for k, v in fleet_infos(self._columns(res), rewards).items()}
+        return add_detail(_scalars(info), self.info_detail)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         self._check_live()
-        n = self.task.n_vehicles
+        n = self.n_vehicles
         arr = check_action(action, "the fleet action (2 entries per vehicle)",
                            (n * ACTION_DIM,), finite=False)
         per = arr.reshape(n, ACTION_DIM)
-        for i, who in enumerate(self.agent_ids):
-            check_action(per[i], f"action for {who}", (ACTION_DIM,))
+        check_finite_rows(per, lambda i: f"action for {self.agent_ids[i[0]]}")
         res = self._step_task(per[None])
-        info = self._info(res.state, res.frame, res)
         return (res.obs[0].ravel(), float(np.mean(res.reward[0])), bool(res.terminated[0]),
-                bool(res.truncated[0]), info)
+                bool(res.truncated[0]), self._info(res))
 
 
 class SingleVehicleEnv(_TaskView):
@@ -196,19 +192,20 @@ class SingleVehicleEnv(_TaskView):
         **overrides: Scenario fields.
 
     Observation ``Box((D,), float32)`` and action ``Box(-1, 1, (2,), float32)`` of the
-    learned vehicle, as in the ParallelEnv; reward and ``info`` (``delta_s``,
-    ``formation_error``, ``clipped_actions``, ``reward_<term>``; the same keys at reset,
-    with zero counts and terms) are that vehicle's.
+    learned vehicle, as in the ParallelEnv; reward and ``info``
+    (:func:`~coordpf_env.infos.vehicle_infos`: ``delta_s``, ``formation_error``,
+    ``clipped_actions``, ``reward_<term>``, the scenario's condition keys; the same
+    keys at reset, with zero counts and terms) are that vehicle's.
     """
 
     def __init__(self, scenario: str | Scenario = "paper", vehicle: int = 0,
                  render_mode: str | None = None, minimal_obs: bool = False,
                  others: Policy | None = None, info_detail: bool = False,
                  **overrides: Any) -> None:
-        self._setup(scenario, render_mode, minimal_obs, overrides, task_minimal=False,
-                    info_detail=info_detail)
+        self._setup_view(scenario, render_mode, minimal_obs, overrides, task_minimal=False,
+                         info_detail=info_detail)
         self.vehicle, self.others = learned_vehicle_and_others(self.scenario, vehicle, others)
-        self.agent_id = agent_ids(self.task.n_vehicles)[self.vehicle]
+        self.agent_id = self.agent_ids[self.vehicle]
         # the learned vehicle's layout (the task observes the full one, for the others)
         self._index = self.task.core.minimal_index if self.minimal_obs else slice(None)
         self.observation_space = spaces.Box(self.task.obs_low[self._index],
@@ -216,7 +213,7 @@ class SingleVehicleEnv(_TaskView):
         self.obs_dim = int(self.observation_space.shape[0])
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
         self._others_state: Any = None  # a recurrent ``others`` policy's state
-        self._others_start = np.ones(self.task.n_vehicles, dtype=bool)
+        self._others_start = np.ones(self.n_vehicles, dtype=bool)
 
     def _own(self, obs: np.ndarray) -> np.ndarray:
         return obs[0, self.vehicle][self._index].copy()
@@ -226,18 +223,12 @@ class SingleVehicleEnv(_TaskView):
         obs = self._reset_task(seed)
         self._others_state = None
         self._others_start[:] = True  # the others' next predict starts their episode
-        return self._own(obs), self._info(self.sim_state, self.frame, None)
+        return self._own(obs), self._info(None)
 
-    def _info(self, state: FleetState, frame: Frame, res: StepResult | None) -> dict[str, Any]:
+    def _info(self, res: StepResult | None) -> dict[str, Any]:
         """The learned vehicle's info; ``res`` None (a reset) gives zero terms and counts."""
-        i = self.vehicle
-        terms = None if res is None else {k: v[0, i] for k, v in res.terms.items()}
-        info = {"delta_s": float(frame.obs.delta_s[0, i]),
-                "formation_error": float(self.task.core.formation_error(state, frame)[0, i]),
-                "clipped_actions": 0 if res is None else int(res.clipped[0, i]),
-                **{k: float(v) for k, v in reward_infos(terms, ()).items()},
-                **{k: v[0, i].item() for k, v in condition_infos(self.task.core, state).items()}}
-        return add_detail(info, self.info_detail)
+        info = {k: v[0] for k, v in vehicle_infos(self._columns(res), self.vehicle).items()}
+        return add_detail(_scalars(info), self.info_detail)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         self._check_live()
@@ -247,9 +238,8 @@ class SingleVehicleEnv(_TaskView):
             self._obs[0], state=self._others_state, episode_start=self._others_start.copy(),
             deterministic=True)
         self._others_start[:] = False
-        joint = np.array(joint, dtype=np.float64).reshape(self.task.n_vehicles, ACTION_DIM)
+        joint = np.array(joint, dtype=np.float64).reshape(self.n_vehicles, ACTION_DIM)
         joint[self.vehicle] = arr
         res = self._step_task(joint[None])
-        info = self._info(res.state, res.frame, res)
         return (self._own(res.obs), float(res.reward[0, self.vehicle]), bool(res.terminated[0]),
-                bool(res.truncated[0]), info)
+                bool(res.truncated[0]), self._info(res))

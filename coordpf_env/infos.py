@@ -24,30 +24,23 @@ default because a nested dict is what those libraries cannot tensorise.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from coordpf_env.core import FleetCore, FleetState, X, Y
-from coordpf_env.paths import FloatArray
+from coordpf_env.arraytypes import BoolArray, FloatArray
+from coordpf_env.core import FleetCore, FleetState, Frame, X, Y
 from coordpf_env.reward import TERMS
+
+if TYPE_CHECKING:
+    from coordpf_env.task import StepResult
 
 #: reward term -> its flat info key
 REWARD_INFO_KEYS: dict[str, str] = {t: f"reward_{t}" for t in TERMS}
 #: the nested reward dict that ``info_detail=True`` adds
 DETAIL_KEY = "reward_terms"
-
-
-def reward_infos(terms: Mapping[str, FloatArray] | None, shape: tuple[int, ...]
-                 ) -> dict[str, FloatArray]:
-    """``reward_<term>`` -> the term's values (float64 arrays of ``shape``).
-
-    ``terms`` None (a reset, or a sub-env restarting) gives zeros.
-    """
-    if terms is None:
-        return {key: np.zeros(shape) for key in REWARD_INFO_KEYS.values()}
-    return {key: np.asarray(terms[t], dtype=np.float64).reshape(shape)
-            for t, key in REWARD_INFO_KEYS.items()}
+#: the keys of the frame's quantities (a restarted world reports its new episode's)
+FRAME_KEYS = ("delta_s", "formation_error")
 
 
 def nested_terms(flat: Mapping[str, Any]) -> dict[str, Any]:
@@ -79,42 +72,113 @@ CONDITION_INFO_ROWS: tuple[tuple[str, str, str, str, str], ...] = (
 )
 
 
-def condition_keys(core: FleetCore) -> tuple[str, ...]:
-    """The S8 info keys of a core's scenario (none in the ideal world)."""
-    rc = core.realised
-    if rc is None:
-        return ()
-    on = {"current": rc.current_field is not None, "sensing": rc.sensing is not None,
-          "actuation": rc.actuation is not None, "link": rc.link is not None}
-    return tuple(row[0] for row in CONDITION_INFO_ROWS if on[row[4]])
+class InfoSchema:
+    """The info columns of a task: every key's per-vehicle values (W, N), the same keys at
+    reset and at every step. Every view makes its infos from these columns
+    (:meth:`columns`): per agent (:func:`vehicle_infos`) or per fleet
+    (:func:`fleet_infos`), for one world or batched over many.
+
+    Args:
+        core: the task's core (its scenario's conditions add their keys).
+    """
+
+    def __init__(self, core: FleetCore) -> None:
+        self.core = core
+        rc = core.realised
+        on = ({"current": rc.current_field is not None, "sensing": rc.sensing is not None,
+               "actuation": rc.actuation is not None, "link": rc.link is not None}
+              if rc is not None else {})
+        #: the S8 keys of the scenario (none in the ideal world)
+        self.condition_keys = tuple(row[0] for row in CONDITION_INFO_ROWS if on.get(row[4]))
+        #: every key, in order
+        self.keys = (*FRAME_KEYS, "clipped_actions", *REWARD_INFO_KEYS.values(),
+                     *self.condition_keys)
+
+    def columns(self, state: FleetState, frame: Frame, res: StepResult | None = None,
+                live: BoolArray | None = None) -> dict[str, np.ndarray]:
+        """key -> (W, N) values at ``state`` (``frame`` its frame), after the step ``res``:
+        zero reward terms and counts at a reset (``res`` None) and in the worlds that
+        are not ``live`` (W,) (restarting ones)."""
+        shape = state.q.shape[1:]
+        out: dict[str, np.ndarray] = {"delta_s": frame.obs.delta_s,
+                                      "formation_error": frame.formation_error}
+        if res is None:
+            out["clipped_actions"] = np.zeros(shape, dtype=np.int64)
+            out.update({key: np.zeros(shape) for key in REWARD_INFO_KEYS.values()})
+        elif live is None:
+            out["clipped_actions"] = res.clipped
+            out.update({key: res.terms[t] for t, key in REWARD_INFO_KEYS.items()})
+        else:
+            mask = live[:, None]
+            out["clipped_actions"] = np.where(mask, res.clipped, 0)
+            out.update({key: np.where(mask, res.terms[t], 0.0)
+                        for t, key in REWARD_INFO_KEYS.items()})
+        out.update(self.conditions(state))
+        return out
+
+    def conditions(self, state: FleetState) -> dict[str, np.ndarray]:
+        """The realised conditions at ``state``, per world and vehicle: key -> (W, N) array
+        (float64; int64 for the counts). Empty in the ideal world."""
+        rc = self.core.realised
+        if rc is None:
+            return {}
+        aux, out = state.aux, {}
+        shape = state.q.shape[1:]
+        if rc.current_field is not None:
+            wx, wy = rc.current(aux, state.q[X], state.q[Y])
+            out["current_x"] = np.broadcast_to(wx, shape).astype(np.float64)
+            out["current_y"] = np.broadcast_to(wy, shape).astype(np.float64)
+        m = rc.measurement_noise(aux, state.steps)
+        if m is not None:
+            out.update(sensing_error_x=m.x, sensing_error_y=m.y, sensing_error_psi=m.psi,
+                       sensing_error_v=m.v)
+        if rc.actuation is not None:
+            out["applied_accel"] = aux["applied"][..., 0].copy()
+            out["applied_yaw_rate"] = aux["applied"][..., 1].copy()
+        if rc.link is not None:
+            _, aoi = rc.received(aux, state.t)
+            aoi[:, 0] = 0.0
+            out["aoi"] = aoi
+            out["packet_received"] = aux["received"].astype(np.int64)
+            out["packets_lost"] = aux["lost"].copy()
+        return out
 
 
-def condition_infos(core: FleetCore, state: FleetState) -> dict[str, np.ndarray]:
-    """The realised conditions at ``state``, per world and vehicle: key -> (W, N) array
-    (float64; int64 for the counts). Empty in the ideal world."""
-    rc = core.realised
-    if rc is None:
-        return {}
-    aux, out = state.aux, {}
-    shape = state.q.shape[1:]
-    if rc.current_field is not None:
-        wx, wy = rc.current(aux, state.q[X], state.q[Y])
-        out["current_x"] = np.broadcast_to(wx, shape).astype(np.float64)
-        out["current_y"] = np.broadcast_to(wy, shape).astype(np.float64)
-    m = rc.measurement_noise(aux, state.steps)
-    if m is not None:
-        out.update(sensing_error_x=m.x, sensing_error_y=m.y, sensing_error_psi=m.psi,
-                   sensing_error_v=m.v)
-    if rc.actuation is not None:
-        out["applied_accel"] = aux["applied"][..., 0].copy()
-        out["applied_yaw_rate"] = aux["applied"][..., 1].copy()
-    if rc.link is not None:
-        _, aoi = rc.received(aux, state.t)
-        aoi[:, 0] = 0.0
-        out["aoi"] = aoi
-        out["packet_received"] = aux["received"].astype(np.int64)
-        out["packets_lost"] = aux["lost"].copy()
+def vehicle_infos(columns: Mapping[str, np.ndarray], vehicle: int) -> dict[str, np.ndarray]:
+    """One vehicle's infos, batched over the worlds: key -> (W,) (a copy)."""
+    return {key: value[:, vehicle].copy() for key, value in columns.items()}
+
+
+def fleet_infos(columns: Mapping[str, np.ndarray], rewards: FloatArray
+                ) -> dict[str, np.ndarray]:
+    """A fleet's infos, batched over the worlds: the per-vehicle quantities (W, N) as they
+    are (``delta_s``, ``formation_error``, the conditions), ``agent_rewards`` (W, N)
+    = ``rewards``, and per world (W,) the clipped components summed and each reward
+    term averaged over the vehicles (as the fleet's reward is the mean)."""
+    out: dict[str, np.ndarray] = {key: np.array(columns[key]) for key in FRAME_KEYS}
+    out["agent_rewards"] = rewards
+    out["clipped_actions"] = columns["clipped_actions"].sum(axis=1)
+    out.update({key: np.mean(columns[key], axis=1) for key in REWARD_INFO_KEYS.values()})
+    out.update({key: value.copy() for key, value in columns.items()
+                if key not in out and key not in REWARD_INFO_KEYS.values()
+                and key != "clipped_actions"})
     return out
+
+
+def vector_layout(flat: dict[str, Any], num_envs: int, detail: bool) -> dict[str, Any]:
+    """Gymnasium's vector info layout of batched ``flat`` infos: every sub-env reports every key.
+
+    ``infos[key]`` batched, ``infos['_' + key]`` the mask (all true); ``detail`` adds
+    the nested ``reward_terms`` dict in the same layout.
+    """
+    infos: dict[str, Any] = {}
+    items = list(flat.items())
+    if detail:
+        items.append((DETAIL_KEY, vector_layout(nested_terms(flat), num_envs, False)))
+    for key, values in items:
+        infos[key] = values
+        infos["_" + key] = np.ones(num_envs, dtype=bool)
+    return infos
 
 
 #: (key, type per agent, unit, meaning) of the ParallelEnv's per-agent infos

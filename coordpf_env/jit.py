@@ -6,7 +6,11 @@
   numba version (:data:`CACHE_DIR`, under ``$NUMBA_CACHE_DIR`` if set, else
   ``$XDG_CACHE_HOME/coordpf`` or ``~/.cache/coordpf``): numba checks only the
   timestamp of a kernel's own file, so a change to an equation it inlines from
-  another module would otherwise load stale machine code.
+  another module would otherwise load stale machine code. Numba picks a function's
+  cache directory when the function is declared, from ``numba.config.CACHE_DIR``:
+  :func:`njit` and :func:`compiled` set it to :data:`CACHE_DIR` for their own
+  declarations only and restore it at once, so other numba users in the process
+  keep theirs.
 - ``error_model="numpy"``: a division by zero gives inf/NaN as numpy does (no
   exception, no check in the loop), so a compiled equation returns what the same
   equation does on arrays.
@@ -25,12 +29,13 @@ is written once.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
 import pathlib
 import types
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 import numba
@@ -66,15 +71,29 @@ def _cache_dir() -> str | None:
 
 #: where the compiled kernels are cached (None: compiled in memory, each process)
 CACHE_DIR = _cache_dir()
-if CACHE_DIR is not None:
-    numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]  # read at declaration
 OPTIONS: dict[str, Any] = {"cache": CACHE_DIR is not None, "error_model": "numpy",
                            "nogil": True, "_nrt": False}
 
 
+@contextlib.contextmanager
+def _declaring() -> Iterator[None]:
+    """numba's cache directory is :data:`CACHE_DIR` while a function is declared (numba
+    reads ``config.CACHE_DIR`` then, to place the function's cache), and what it was
+    before afterwards."""
+    config: Any = numba.config
+    saved = config.CACHE_DIR
+    if CACHE_DIR is not None:
+        config.CACHE_DIR = CACHE_DIR
+    try:
+        yield
+    finally:
+        config.CACHE_DIR = saved
+
+
 def njit(fn: F) -> F:
     """``numba.njit`` with :data:`OPTIONS`: a kernel, or a helper called by kernels."""
-    return numba.njit(**OPTIONS)(fn)
+    with _declaring():
+        return numba.njit(**OPTIONS)(fn)
 
 
 def where(condition: Any, a: Any, b: Any) -> Any:
@@ -109,4 +128,5 @@ def compiled(fn: Callable[..., Any]) -> Any:
     clone = types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__,
                                fn.__closure__)
     clone.__qualname__, clone.__module__ = fn.__qualname__, fn.__module__
-    return numba.njit(inline="always", **OPTIONS)(clone)
+    with _declaring():
+        return numba.njit(inline="always", **OPTIONS)(clone)

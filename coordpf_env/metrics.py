@@ -15,7 +15,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from coordpf_env.paths import FloatArray
+from coordpf_env.arraytypes import FloatArray
 
 #: S7 convergence thresholds (also the "converged" criterion of the tests).
 CONVERGED_Y_E = 0.1  # m

@@ -1,11 +1,15 @@
-"""The per-agent observation layout: one definition, packed and unpacked here only.
+"""The per-agent observation layout: one definition of its fields, units and meanings.
 
 :class:`Obs` is the layout. Each field's annotation carries its unit and meaning
 (:class:`ObsField`), and everything else is derived from it: the field order
 (:data:`OBS_NAMES`), the dimension (:data:`OBS_DIM`), the docs tables
-(:data:`OBS_FIELDS`). The full observation carries every quantity the reference
-controller (SPEC S5) needs, so that it acts on observations alone; the first four
-entries are the paper's error space and form the ``minimal`` observation.
+(:data:`OBS_FIELDS`), the rows of the compiled evaluation, which produces every
+observation (:func:`coordpf_env.step_kernel.evaluate`, clipped to the scenario's
+bounds). The full observation carries every quantity the reference controller (SPEC
+S5) needs, so that it acts on observations alone; the first four entries are the
+paper's error space and form the ``minimal`` observation. :func:`unpack` names the
+fields of observation arrays (what the controllers read); :func:`pack` stacks named
+fields into an array.
 
 Optional fields (:data:`OPTIONAL_NAMES`, default None in :class:`Obs`) are appended
 after the base layout (full or minimal) when a scenario needs them
@@ -20,7 +24,7 @@ from typing import TYPE_CHECKING, Annotated, NamedTuple, get_type_hints
 
 import numpy as np
 
-from coordpf_env.paths import FloatArray
+from coordpf_env.arraytypes import FloatArray
 
 if TYPE_CHECKING:
     from coordpf_env.scenario import Scenario

@@ -20,8 +20,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.jit import equation
-from coordpf_env.paths import FloatArray, Path, PathSample
+from coordpf_env.paths import Path, PathSample
 
 #: Smallest admissible 1 - d*kappa anywhere along the path (SPEC S3 margin).
 REGULARITY_MARGIN = 0.02

@@ -10,9 +10,9 @@ geometry is written once. Conventions (``coordpf_env.paths``): true arc length s
 paths wrap, periodic ones repeat with a shift, open ones continue straight along their
 end tangents; a NaN arc length gives NaN everywhere.
 
-A kernel is two flat arrays, ``pf`` (float64: the :data:`HEADER` parameters ``fp``,
-then the tables) and ``pi`` (int64: the kind, the tables' offsets and shapes, then
-the integer table): the compiled geometry is called with two arrays and scalars only,
+A kernel is two flat arrays, ``path`` (float64: the :data:`HEADER` parameters ``fp``,
+then the tables) and ``path_index`` (int64: the kind, the tables' offsets and shapes,
+then the integer table; ``index`` in this module's functions): the compiled geometry is called with two arrays and scalars only,
 which keeps each call cheap (numba passes every array as a struct and counts its
 references). Kinds and their tables (``fp`` the parameters):
 
@@ -50,18 +50,19 @@ TWO_PI = 2.0 * math.pi
 class PathKernel(NamedTuple):
     """A path reduced to two flat arrays for the compiled geometry (module docstring)."""
 
-    pf: np.ndarray  # float64: HEADER parameters, then the tables ta, tb, tc, td
-    pi: np.ndarray  # int64: kind, offsets and shapes (see _I_*), then the table ie
+    path: np.ndarray  # float64: HEADER parameters, then the tables ta, tb, tc, td
+    path_index: np.ndarray  # int64: kind, offsets and shapes (see _I_*), then the table ie
 
     @property
     def td(self) -> np.ndarray:
         """The 1-D table ``td`` (a composite's node arc lengths, a spline's knots)."""
-        return self.pf[self.pi[_I_TD]:self.pi[_I_TD] + self.pi[_I_NTD]]
+        at = self.path_index
+        return self.path[at[_I_TD]:at[_I_TD] + at[_I_NTD]]
 
 
-#: length of the parameter header of ``pf``
+#: length of the parameter header of ``path``
 HEADER = 24
-# positions in ``pi``: kind; ta (offset, rows, columns); tb (offset, dims 1 and 2); tc
+# positions in ``index``: kind; ta (offset, rows, columns); tb (offset, dims 1 and 2); tc
 # (offset); td (offset, length); ie (count), whose values start at _I_IE
 _I_TA, _I_TA_ROWS, _I_TA_COLS, _I_TB, _I_TB1, _I_TB2, _I_TC, _I_TD, _I_NTD, _I_NIE = range(1, 11)
 _I_IE = 11
@@ -80,10 +81,10 @@ def path_kernel(kind: int, fp: list[float] | np.ndarray, ta: np.ndarray | None =
     ie = np.zeros(1, dtype=np.int64) if ie is None else np.asarray(ie, dtype=np.int64)
     parts = [head, ta.ravel(), tb.ravel(), tc.ravel(), td.ravel()]
     offsets = np.cumsum([0] + [len(a) for a in parts])
-    pi = np.concatenate([[kind, offsets[1], ta.shape[0], ta.shape[1], offsets[2], tb.shape[1],
+    index = np.concatenate([[kind, offsets[1], ta.shape[0], ta.shape[1], offsets[2], tb.shape[1],
                           tb.shape[2], offsets[3], offsets[4], len(td), len(ie)], ie])
     return PathKernel(np.ascontiguousarray(np.concatenate(parts)),
-                      np.ascontiguousarray(pi, dtype=np.int64))
+                      np.ascontiguousarray(index, dtype=np.int64))
 
 
 @njit
@@ -93,12 +94,12 @@ def wrap_angle(a: float) -> float:
 
 
 @njit
-def _search_right(pf: np.ndarray, off: int, n: int, u: float) -> int:
-    """np.searchsorted(pf[off:off + n], u, side="right") (binary search)."""
+def _search_right(path: np.ndarray, off: int, n: int, u: float) -> int:
+    """np.searchsorted(path[off:off + n], u, side="right") (binary search)."""
     lo, hi = 0, n
     while lo < hi:
         mid = (lo + hi) // 2
-        if pf[off + mid] <= u:
+        if path[off + mid] <= u:
             lo = mid + 1
         else:
             hi = mid
@@ -106,74 +107,74 @@ def _search_right(pf: np.ndarray, off: int, n: int, u: float) -> int:
 
 
 @njit
-def curve(pf: np.ndarray, pi: np.ndarray, t: float
+def curve(path: np.ndarray, index: np.ndarray, t: float
           ) -> tuple[float, float, float, float, float, float, float, float]:
     """A parametric curve and its first three t-derivatives at t:
     (x, y, x', y', x'', y'', x''', y''')."""
-    kind = int(pf[8])
+    kind = int(path[8])
     p = CURVE_PARAMS
     if kind == SINUSOID:  # local (t, A sin wt), rotated by the heading, shifted
-        w, ox, oy, c, s = pf[p], pf[p + 1], pf[p + 2], pf[p + 3], pf[p + 4]
-        a, aw, aww, awww = pf[p + 5], pf[p + 6], pf[p + 7], pf[p + 8]
+        w, ox, oy, c, s = path[p], path[p + 1], path[p + 2], path[p + 3], path[p + 4]
+        a, aw, aww, awww = path[p + 5], path[p + 6], path[p + 7], path[p + 8]
         sw, cw = math.sin(w * t), math.cos(w * t)
         ly, ldy = a * sw, aw * cw
         lddy, ldddy = aww * sw, awww * cw
         return (ox + c * t - s * ly, oy + s * t + c * ly, c - s * ldy, s + c * ldy,
                 -s * lddy, c * lddy, -s * ldddy, c * ldddy)
     if kind == LEMNISCATE:  # Gerono: (cx + a cos t, cy + b sin t cos t)
-        a, b, cx, cy = pf[p], pf[p + 1], pf[p + 2], pf[p + 3]
+        a, b, cx, cy = path[p], path[p + 1], path[p + 2], path[p + 3]
         ct, st = math.cos(t), math.sin(t)
         c2, s2 = math.cos(2 * t), math.sin(2 * t)
         return (cx + a * ct, cy + 0.5 * b * s2, -a * st, b * c2, -a * ct, -2 * b * s2,
                 a * st, -4 * b * c2)
     # SPLINE: cubic pieces a + b u + c u^2 + d u^3 between the knots td
-    off, n = pi[_I_TD], pi[_I_NTD]
-    seg = min(max(_search_right(pf, off, n, t) - 1, 0), n - 2)
-    u = t - pf[off + seg]
-    segs = pi[_I_TB1]
-    bx = pi[_I_TB] + seg * 4
-    by = pi[_I_TB] + (segs + seg) * 4
-    a, b, c, d = pf[bx], pf[bx + 1], pf[bx + 2], pf[bx + 3]
-    ea, eb, ec, ed = pf[by], pf[by + 1], pf[by + 2], pf[by + 3]
+    off, n = index[_I_TD], index[_I_NTD]
+    seg = min(max(_search_right(path, off, n, t) - 1, 0), n - 2)
+    u = t - path[off + seg]
+    segs = index[_I_TB1]
+    bx = index[_I_TB] + seg * 4
+    by = index[_I_TB] + (segs + seg) * 4
+    a, b, c, d = path[bx], path[bx + 1], path[bx + 2], path[bx + 3]
+    ea, eb, ec, ed = path[by], path[by + 1], path[by + 2], path[by + 3]
     return (a + u * (b + u * (c + u * d)), ea + u * (eb + u * (ec + u * ed)),
             b + u * (2 * c + 3 * d * u), eb + u * (2 * ec + 3 * ed * u),
             2 * c + 6 * d * u, 2 * ec + 6 * ed * u, 6 * d, 6 * ed)
 
 
 @njit
-def node_below(pf: np.ndarray, pi: np.ndarray, u: float) -> int:
+def node_below(path: np.ndarray, index: np.ndarray, u: float) -> int:
     """Index of a composite's last node at or below u in [0, length] (not NaN)."""
-    rows, cols, ta = pi[_I_TA_ROWS], pi[_I_TA_COLS], pi[_I_TA]
-    if pf[3] != 0.0:  # uniform bins: the node below u is within one of the bin's
-        b = min(max(int(u * pf[4]), 0), pi[_I_NIE] - 1)
-        j = pi[_I_IE + b]
-        if u >= pf[pi[_I_TC] + j]:  # the next node's sigma
+    rows, cols, ta = index[_I_TA_ROWS], index[_I_TA_COLS], index[_I_TA]
+    if path[3] != 0.0:  # uniform bins: the node below u is within one of the bin's
+        b = min(max(int(u * path[4]), 0), index[_I_NIE] - 1)
+        j = index[_I_IE + b]
+        if u >= path[index[_I_TC] + j]:  # the next node's sigma
             j += 1
-        if u < pf[ta + j * cols]:
+        if u < path[ta + j * cols]:
             j -= 1
         return j
-    return min(max(_search_right(pf, pi[_I_TD], pi[_I_NTD], u) - 1, 0), rows - 1)
+    return min(max(_search_right(path, index[_I_TD], index[_I_NTD], u) - 1, 0), rows - 1)
 
 
 @njit
-def _node_indices(pf: np.ndarray, pi: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+def _node_indices(path: np.ndarray, index: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
     for i in range(u.shape[0]):
-        out[i] = node_below(pf, pi, u[i])
+        out[i] = node_below(path, index, u[i])
 
 
 def node_indices(kernel: PathKernel, u: np.ndarray) -> np.ndarray:
     """:func:`node_below` of a composite path at each of ``u`` (1-D, in [0, length])."""
     uu = np.ascontiguousarray(u, dtype=np.float64)
     out = np.empty(uu.size, dtype=np.int64)
-    _node_indices(kernel.pf, kernel.pi, uu, out)
+    _node_indices(kernel.path, kernel.path_index, uu, out)
     return out
 
 
 @njit
-def _composite(pf: np.ndarray, pi: np.ndarray, s: float
+def _composite(path: np.ndarray, index: np.ndarray, s: float
                ) -> tuple[float, float, float, float, float, float, float]:
-    length = pf[1]
-    if pf[0] != 0.0:  # closed: wrap
+    length = path[1]
+    if path[0] != 0.0:  # closed: wrap
         laps = math.floor(s / length)
         u = s - laps * length
         extra = 0.0
@@ -181,11 +182,11 @@ def _composite(pf: np.ndarray, pi: np.ndarray, s: float
         laps = 0.0
         u = min(max(s, 0.0), length)
         extra = s - u
-    j = node_below(pf, pi, u)
-    r = pi[_I_TA] + j * pi[_I_TA_COLS]  # the node's row: sigma, x, y, theta, kappa, g, cos, sin
-    x0, y0, th0, kap, g, c0, s0n = (pf[r + 1], pf[r + 2], pf[r + 3], pf[r + 4], pf[r + 5],
-                                    pf[r + 6], pf[r + 7])
-    du = u - pf[r]
+    j = node_below(path, index, u)
+    r = index[_I_TA] + j * index[_I_TA_COLS]  # node row: sigma, x, y, theta, kappa, g, cos, sin
+    x0, y0, th0, kap, g, c0, s0n = (path[r + 1], path[r + 2], path[r + 3], path[r + 4],
+                                    path[r + 5], path[r + 6], path[r + 7])
+    du = u - path[r]
     th = th0 + du * (kap + (0.5 * g) * du)
     ct, st = math.cos(th), math.sin(th)
     if kap == 0.0:
@@ -193,39 +194,39 @@ def _composite(pf: np.ndarray, pi: np.ndarray, s: float
     else:
         x, y = x0 + (st - s0n) / kap, y0 - (ct - c0) / kap
     if g != 0.0:  # clothoid: Taylor polynomial from the node below (paths.Composite)
-        deg = pi[_I_TB2]
-        bx = pi[_I_TB] + j * 2 * deg
+        deg = index[_I_TB2]
+        bx = index[_I_TB] + j * 2 * deg
         by = bx + deg
-        px, py = pf[bx + deg - 1], pf[by + deg - 1]
+        px, py = path[bx + deg - 1], path[by + deg - 1]
         for k in range(deg - 2, -1, -1):
-            px = px * du + pf[bx + k]
-            py = py * du + pf[by + k]
+            px = px * du + path[bx + k]
+            py = py * du + path[by + k]
         x, y = x0 + px * du, y0 + py * du
         kap = kap + g * du
     dkappa = g
     if extra != 0.0:
         kap, dkappa = 0.0, 0.0
     x, y = x + extra * ct, y + extra * st
-    return x, y, th + laps * pf[2], ct, st, kap, dkappa
+    return x, y, th + laps * path[2], ct, st, kap, dkappa
 
 
 @njit
-def hermite(pf: np.ndarray, pi: np.ndarray, u: float) -> float:
+def hermite(path: np.ndarray, index: np.ndarray, u: float) -> float:
     """t(sigma) of a parametric path: its cubic Hermite table (ta) on the uniform grid
-    of spacing h = pf[2] (n = pf[3] intervals), at u in [0, length]."""
-    h, n = pf[2], int(pf[3])
+    of spacing h = path[2] (n = path[3] intervals), at u in [0, length]."""
+    h, n = path[2], int(path[3])
     pos = u * (1.0 / h)
     j = min(max(int(pos), 0), n - 1)
     tau = pos - j
-    r = pi[_I_TA] + 4 * j
-    return pf[r] + tau * (pf[r + 1] + tau * (pf[r + 2] + tau * pf[r + 3]))
+    r = index[_I_TA] + 4 * j
+    return path[r] + tau * (path[r + 1] + tau * (path[r + 2] + tau * path[r + 3]))
 
 
 @njit
-def _parametric(pf: np.ndarray, pi: np.ndarray, s: float, full: bool
+def _parametric(path: np.ndarray, index: np.ndarray, s: float, full: bool
                 ) -> tuple[float, float, float, float, float, float, float]:
-    length, h, n = pf[1], pf[2], int(pf[3])
-    periodic = pf[0] != 0.0
+    length, h, n = path[1], path[2], int(path[3])
+    periodic = path[0] != 0.0
     if periodic:
         laps = math.floor(s / length)
         u = s - laps * length
@@ -234,8 +235,8 @@ def _parametric(pf: np.ndarray, pi: np.ndarray, s: float, full: bool
         laps = 0.0
         u = min(max(s, 0.0), length)
         extra = s - u
-    t = hermite(pf, pi, u)
-    x, y, dx, dy, ddx, ddy, dddx, dddy = curve(pf, pi, t)
+    t = hermite(path, index, u)
+    x, y, dx, dy, ddx, ddy, dddx, dddy = curve(path, index, t)
     speed2 = dx * dx + dy * dy
     inv = 1.0 / math.sqrt(speed2)
     ct, st = dx * inv, dy * inv
@@ -245,12 +246,12 @@ def _parametric(pf: np.ndarray, pi: np.ndarray, s: float, full: bool
     if full:
         dot = dx * ddx + dy * ddy
         dkappa = ((dx * dddy - dy * dddx) * speed2 - 3.0 * cross * dot) * (inv ** 6)
-        th_node = pf[pi[_I_TC] + min(max(int(u / h), 0), n)]
+        th_node = path[index[_I_TC] + min(max(int(u / h), 0), n)]
         theta = th_node + wrap_angle(math.atan2(st, ct) - th_node)
     if periodic:
-        theta = theta + laps * pf[4]
-        if pf[5] != 0.0:
-            x, y = x + laps * pf[6], y + laps * pf[7]
+        theta = theta + laps * path[4]
+        if path[5] != 0.0:
+            x, y = x + laps * path[6], y + laps * path[7]
     else:
         x, y = x + extra * ct, y + extra * st
         if extra != 0.0:
@@ -259,7 +260,7 @@ def _parametric(pf: np.ndarray, pi: np.ndarray, s: float, full: bool
 
 
 @njit
-def geometry(pf: np.ndarray, pi: np.ndarray, s: float, full: bool
+def geometry(path: np.ndarray, index: np.ndarray, s: float, full: bool
              ) -> tuple[float, float, float, float, float, float, float]:
     """(x, y, theta, cos theta, sin theta, kappa, dkappa) at arc length ``s`` [m].
 
@@ -269,43 +270,43 @@ def geometry(pf: np.ndarray, pi: np.ndarray, s: float, full: bool
     if s != s:  # NaN in, NaN out (a blown-up state); never an index from NaN
         nan = math.nan
         return nan, nan, nan, nan, nan, nan, nan
-    kind = pi[0]
+    kind = index[0]
     if kind == LINE:
-        return pf[0] + pf[3] * s, pf[1] + pf[4] * s, pf[2], pf[3], pf[4], 0.0, 0.0
+        return path[0] + path[3] * s, path[1] + path[4] * s, path[2], path[3], path[4], 0.0, 0.0
     if kind == CIRCLE:
-        dirn = pf[3]
-        phi = pf[4] + pf[5] * s
+        dirn = path[3]
+        phi = path[4] + path[5] * s
         cp, sp = math.cos(phi), math.sin(phi)
-        return (pf[0] + pf[2] * cp, pf[1] + pf[2] * sp, phi + dirn * (0.5 * math.pi),
-                -dirn * sp, dirn * cp, pf[5], 0.0)
+        return (path[0] + path[2] * cp, path[1] + path[2] * sp, phi + dirn * (0.5 * math.pi),
+                -dirn * sp, dirn * cp, path[5], 0.0)
     if kind == COMPOSITE:
-        return _composite(pf, pi, s)
-    return _parametric(pf, pi, s, full)
+        return _composite(path, index, s)
+    return _parametric(path, index, s, full)
 
 
 @njit
-def sample(pf: np.ndarray, pi: np.ndarray, sigma: np.ndarray, full: bool,
+def sample(path: np.ndarray, index: np.ndarray, sigma: np.ndarray, full: bool,
            out: np.ndarray) -> None:
     """:func:`geometry` at each of ``sigma`` (flat), into ``out`` (7, len(sigma))."""
     for i in range(sigma.shape[0]):
-        g = geometry(pf, pi, sigma[i], full)
+        g = geometry(path, index, sigma[i], full)
         for k in range(7):
             out[k, i] = g[k]
 
 
 @njit
-def sample_curve(pf: np.ndarray, pi: np.ndarray, t: np.ndarray, out: np.ndarray) -> None:
+def sample_curve(path: np.ndarray, index: np.ndarray, t: np.ndarray, out: np.ndarray) -> None:
     """:func:`curve` at each of ``t`` (flat), into ``out`` (8, len(t))."""
     for i in range(t.shape[0]):
-        c = curve(pf, pi, t[i])
+        c = curve(path, index, t[i])
         for k in range(8):
             out[k, i] = c[k]
 
 
 @njit
-def _sample_hermite(pf: np.ndarray, pi: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+def _sample_hermite(path: np.ndarray, index: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
     for i in range(u.shape[0]):
-        out[i] = hermite(pf, pi, u[i])
+        out[i] = hermite(path, index, u[i])
 
 
 def _flat(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -317,7 +318,7 @@ def evaluate(kernel: PathKernel, sigma: np.ndarray, full: bool = True) -> np.nda
     """The 7 geometry rows at arc lengths ``sigma`` (any shape): array (7, *shape)."""
     s, flat = _flat(sigma)
     out = np.empty((7, flat.size))
-    sample(kernel.pf, kernel.pi, flat, full, out)
+    sample(kernel.path, kernel.path_index, flat, full, out)
     return out.reshape((7, *s.shape))
 
 
@@ -325,7 +326,7 @@ def evaluate_hermite(kernel: PathKernel, u: np.ndarray) -> np.ndarray:
     """:func:`hermite` of a parametric kernel at arc lengths ``u`` (any shape)."""
     uu, flat = _flat(u)
     out = np.empty(flat.size)
-    _sample_hermite(kernel.pf, kernel.pi, flat, out)
+    _sample_hermite(kernel.path, kernel.path_index, flat, out)
     return out.reshape(uu.shape)
 
 
@@ -333,5 +334,5 @@ def evaluate_curve(kernel: PathKernel, t: np.ndarray) -> tuple[np.ndarray, ...]:
     """:func:`curve` of a parametric kernel at parameters ``t`` (any shape): 8 arrays."""
     tt, flat = _flat(t)
     out = np.empty((8, flat.size))
-    sample_curve(kernel.pf, kernel.pi, flat, out)
+    sample_curve(kernel.path, kernel.path_index, flat, out)
     return tuple(out[k].reshape(tt.shape) for k in range(8))

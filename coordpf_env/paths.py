@@ -33,13 +33,13 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from coordpf_env import path_kernels as K
 from coordpf_env import validate as V
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.validate import Flag, Number, Points, spec, validate_fields
 
-FloatArray = NDArray[np.float64]
 TWO_PI = 2.0 * math.pi
 #: Accuracy to which tabulated arc length is verified at construction [m].
 ARC_LENGTH_TOL = 1e-9

@@ -5,13 +5,15 @@ per-world arrays kept in ``FleetState.aux`` (each with the world axis first, so 
 copying, re-drawing and concatenating worlds is generic) and the operations the core
 and the task call at fixed points of a control step k -> k + 1:
 
-1. :meth:`actuate` (task): the commanded normalised action -> the applied one (S8c).
-2. :meth:`measurement_noise` (core, held over the step) and :meth:`current` (core, at
-   every RK4 stage position): what the integration sees (S8b, S8a).
-3. :meth:`advance` (task, after the integration): the Gauss-Markov current's exact
+1. :meth:`actuator` (the core's constants): the lag and rate limit that the compiled
+   step applies to the commanded normalised action (S8c).
+2. :meth:`measurement_noise` (held over the step) and :meth:`drift` (each world's
+   uniform drift; the compiled step evaluates the field at every RK4 stage position):
+   what the integration sees (S8b, S8a).
+3. :meth:`advance` (after the integration): the Gauss-Markov current's exact
    transition, the leader's broadcast, losses and deliveries at t_{k+1} (S8a, S8d).
-4. :meth:`received` (core's frame): the followers' predicted sigma_1 and the age of
-   information (S8d).
+4. :meth:`received` (the evaluation of a state): the followers' predicted sigma_1 and
+   the age of information (S8d).
 
 See :mod:`coordpf_env.conditions` for the models and the time discretisation.
 """
@@ -23,23 +25,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from coordpf_env.conditions import (
-    _S_CURRENT,
-    _S_CURRENT0,
-    _S_LINK,
-    _S_SENSE,
-    Conditions,
-    GaussMarkovCurrent,
-    normals,
-    uniforms,
-)
+from coordpf_env.arraytypes import FloatArray
+from coordpf_env.conditions import Conditions, GaussMarkovCurrent, normals, uniforms
 from coordpf_env.jit import equation
-from coordpf_env.paths import FloatArray
 from coordpf_env.speed import SpeedProfile
 
 Aux = dict[str, np.ndarray]
 #: schedule tolerance [s]: a boundary within it of a broadcast/delivery time counts as at it
 _EPS = 1e-9
+#: the random streams (:func:`~coordpf_env.conditions.normals`): one per use, so that no
+#: two uses share draws
+STREAM_SENSE, STREAM_CURRENT, STREAM_CURRENT0, STREAM_LINK = 1, 2, 3, 4
 
 
 class Measurement(NamedTuple):
@@ -51,10 +47,6 @@ class Measurement(NamedTuple):
     sin_psi: FloatArray
     psi: FloatArray
     v: FloatArray
-
-    def heading(self, cpsi: FloatArray, spsi: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(cos, sin) of the measured heading psi + e_psi, from those of the true one."""
-        return measured_heading(cpsi, spsi, self.cos_psi, self.sin_psi)
 
 
 @equation
@@ -106,7 +98,7 @@ class RealisedConditions:
         zero = np.zeros(w, dtype=np.int64)
         if isinstance(self.current_field, GaussMarkovCurrent):
             c = self.current_field
-            z = (normals(aux["key"], _S_CURRENT0, zero, 2) if "key" in aux
+            z = (normals(aux["key"], STREAM_CURRENT0, zero, 2) if "key" in aux
                  else np.zeros((w, 2)))
             aux["current"] = np.stack([c.speed + c.speed_std * z[:, 0],
                                        c.direction + c.direction_std * z[:, 1]], axis=-1)
@@ -127,22 +119,16 @@ class RealisedConditions:
         return aux
 
     # ------------------------------------------------------------------ S8c
-    def actuate(self, aux: Aux, action: FloatArray) -> FloatArray:
-        """The applied normalised action (W, N, 2) for the commanded ``action``; updates
-        ``aux["applied"]`` (a fresh array: earlier states are not changed)."""
-        if self.actuation is None:
-            return action
+    def actuator(self) -> tuple[float, float]:
+        """The actuator over one control period, as the compiled step applies it to the
+        commanded normalised action c (S8c): (lag gain g = 1 - exp(-dt / tau), rate step
+        rate_max dt), each 0 where off. The applied u = u_prev + g (c - u_prev) (u = c
+        without a lag), then u = u_prev + clip(u - u_prev, -step, step)."""
         act = self.actuation
-        prev = aux["applied"]
-        if act.time_constant > 0.0:
-            u = prev + (-math.expm1(-self.dt / act.time_constant)) * (action - prev)
-        else:
-            u = np.array(action, dtype=np.float64)
-        if act.rate_max is not None:
-            step = act.rate_max * self.dt
-            u = prev + np.clip(u - prev, -step, step)
-        aux["applied"] = u
-        return u
+        if act is None:
+            return 0.0, 0.0
+        gain = -math.expm1(-self.dt / act.time_constant) if act.time_constant > 0.0 else 0.0
+        return gain, act.rate_max * self.dt if act.rate_max is not None else 0.0
 
     # ------------------------------------------------------------------ S8b
     def measurement_noise(self, aux: Aux, steps: np.ndarray) -> Measurement | None:
@@ -151,7 +137,7 @@ class RealisedConditions:
         if s is None:
             return None
         n = self.n
-        z = normals(aux["key"], _S_SENSE, steps, 4 * n).reshape(-1, 4, n)
+        z = normals(aux["key"], STREAM_SENSE, steps, 4 * n).reshape(-1, 4, n)
         psi = s.heading_bias + s.heading_std * z[:, 2]
         return Measurement(s.position_bias[0] + s.position_std * z[:, 0],
                            s.position_bias[1] + s.position_std * z[:, 1],
@@ -185,7 +171,7 @@ class RealisedConditions:
         if isinstance(c, GaussMarkovCurrent) and "key" in aux:
             phi = math.exp(-self.dt / c.time_constant)
             gain = math.sqrt(-math.expm1(-2.0 * self.dt / c.time_constant))
-            z = normals(aux["key"], _S_CURRENT, steps, 2)
+            z = normals(aux["key"], STREAM_CURRENT, steps, 2)
             mean = np.array([c.speed, c.direction])
             std = np.array([c.speed_std, c.direction_std])
             new["current"] = mean + (aux["current"] - mean) * phi + std * gain * z
@@ -237,7 +223,7 @@ class RealisedConditions:
         w, n = due.shape[0], self.n
         if link.loss == 0.0:
             return np.zeros((w, n), dtype=bool), aux["bad"]
-        u = uniforms(aux["key"], _S_LINK, aux["sent"], n)
+        u = uniforms(aux["key"], STREAM_LINK, aux["sent"], n)
         if link.burst is None:
             lost = u < link.loss
             bad = aux["bad"]

@@ -15,9 +15,8 @@ import dataclasses
 import hashlib
 import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any
 
 from coordpf_env import validate as V
@@ -489,12 +488,40 @@ _paper_harsh = _paper_with("paper_harsh", Conditions(
                                direction_std=0.3, time_constant=120.0),
     sensing=PAPER_SENSING, actuation=PAPER_ACTUATION, link=PAPER_LINK))
 
-_PRESETS = {sc.name: sc for sc in (f() for f in (
-    _paper, _line, _circle, _sine, _figure_eight, _racetrack, _fleet5, _waypoints, _varying_speed,
-    _paper_current, _paper_noisy, _paper_lag, _paper_lossy, _paper_harsh, _paper_dynamic,
-    _paper_auv, _auv_pipeline))}  # each preset built once
-#: Named scenario presets (read-only mapping name -> Scenario).
-SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_PRESETS)
+class _Presets(Mapping[str, Scenario]):
+    """The presets by name, each built on first use and kept (building one tabulates its
+    path, so importing the package builds none)."""
+
+    def __init__(self, makers: dict[str, Callable[[], Scenario]]) -> None:
+        self._makers = makers
+        self._built: dict[str, Scenario] = {}
+
+    def __getitem__(self, name: str) -> Scenario:
+        sc = self._built.get(name)
+        if sc is None:
+            sc = self._makers[name]()
+            assert sc.name == name, (sc.name, name)
+            self._built[name] = sc
+        return sc
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._makers
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._makers)
+
+    def __len__(self) -> int:
+        return len(self._makers)
+
+
+#: Named scenario presets (read-only mapping name -> Scenario; each built on first use).
+SCENARIOS: Mapping[str, Scenario] = _Presets({
+    "paper": _paper, "line": _line, "circle": _circle, "sine": _sine,
+    "figure_eight": _figure_eight, "racetrack": _racetrack, "fleet5": _fleet5,
+    "waypoints": _waypoints, "varying_speed": _varying_speed, "paper_current": _paper_current,
+    "paper_noisy": _paper_noisy, "paper_lag": _paper_lag, "paper_lossy": _paper_lossy,
+    "paper_harsh": _paper_harsh, "paper_dynamic": _paper_dynamic, "paper_auv": _paper_auv,
+    "auv_pipeline": _auv_pipeline})
 
 
 def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from coordpf_env import validate as V
-from coordpf_env.paths import FloatArray
+from coordpf_env.arraytypes import FloatArray
 
 #: the speeds a profile may ask for [m/s]
 _SPEED = V.Number(0.0, V.SPEED_MAX, lo_open=True, unit="m/s")

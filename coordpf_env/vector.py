@@ -1,9 +1,10 @@
 """Vectorised views of the batched task: many worlds stepped together, one rng per world.
 
-:class:`WorldBatch` is the shared machinery of every vector env of the project (this
-module's Gymnasium vector envs and the SB3 ``VecEnv`` of ``agents.vec_env``): W worlds
-of one :class:`~coordpf_env.task.FleetTask` stepped by one batched call, restarted
-world by world.
+:class:`~coordpf_env.view.WorldBatch` is the shared machinery of every vector env of
+the project (this module's Gymnasium vector envs and the SB3 ``VecEnv`` of
+``agents.vec_env``): W worlds of one :class:`~coordpf_env.task.FleetTask` stepped by
+one batched call, restarted world by world (each restart evaluates only the worlds it
+re-draws).
 
 Seeding (the contract the equivalence tests check): world k owns its own
 ``np.random.Generator``. Seeding world k with the integer ``s_k`` makes it
@@ -43,59 +44,16 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from coordpf_env.core import FleetState
-from coordpf_env.env import agent_ids, check_flag, resolve_scenario
+from coordpf_env.actions import ACTION_DIM, check_action, check_finite_rows
 from coordpf_env.gym_env import learned_vehicle_and_others
-from coordpf_env.infos import DETAIL_KEY, condition_infos, nested_terms, reward_infos
+from coordpf_env.infos import fleet_infos, vector_layout, vehicle_infos
 from coordpf_env.policy import Policy
 from coordpf_env.scenario import Scenario
-from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
+from coordpf_env.task import StepResult
 from coordpf_env.validate import WORLDS_MAX, Choice, Integer, check, check_seed, fail
+from coordpf_env.view import Seeds, TaskView, WorldBatch, check_flag
 
-Seeds = Sequence[int | None]
-
-
-class WorldBatch:
-    """W worlds of one task, their state and one generator per world.
-
-    Args:
-        task: the step rules (``task.num_worlds`` is W).
-    """
-
-    def __init__(self, task: FleetTask) -> None:
-        self.task = task
-        self.core = task.core
-        self.num_worlds = task.num_worlds
-        self.n_vehicles = task.n_vehicles
-        self.rngs = [np.random.default_rng(s) for s in
-                     np.random.SeedSequence().spawn(self.num_worlds)]
-        self.state: FleetState | None = None
-
-    def seed(self, seeds: Seeds) -> None:
-        """Re-seed world k with ``seeds[k]`` where it is not None (W entries)."""
-        if len(seeds) != self.num_worlds:
-            raise ValueError(f"seeds must have one entry per world ({self.num_worlds}), "
-                             f"got {len(seeds)}")
-        for k, s in enumerate(seeds):
-            s = check_seed(s, f"seeds[{k}]")
-            if s is not None:
-                self.rngs[k] = np.random.default_rng(s)
-
-    def initial(self, worlds: np.ndarray) -> FleetState:
-        """Fresh initial states of ``worlds`` (indices), each drawn from its own generator."""
-        # loop over restarted worlds only, not vehicles
-        return FleetState.concatenate([self.core.initial_state(self.rngs[k], 1) for k in worlds])
-
-    def reset(self) -> np.ndarray:
-        """Start every world: the observation (W, N, D) float32."""
-        self.state = self.initial(np.arange(self.num_worlds))
-        return self.task.observe(self.core.frame(self.state))
-
-    def restart(self, state: FleetState, worlds: np.ndarray) -> np.ndarray:
-        """Re-draw ``worlds`` of ``state`` in place; their new observation (k, N, D)."""
-        fresh = self.initial(worlds)
-        state.assign(worlds, fresh)
-        return self.task.observe(self.core.frame(fresh))
+__all__ = ["FleetVectorEnv", "Seeds", "SingleVehicleVectorEnv", "WorldBatch"]
 
 
 # --------------------------------------------------------------------------- Gymnasium
@@ -113,45 +71,22 @@ def _vector_seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int |
     return [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
 
 
-def _vector_layout(flat: dict[str, Any], num_envs: int, detail: bool) -> dict[str, Any]:
-    """Gymnasium's vector info layout of batched ``flat`` infos: every sub-env reports every key.
-
-    ``infos[key]`` batched, ``infos['_' + key]`` the mask (all true); ``detail`` adds
-    the nested ``reward_terms`` dict in the same layout.
-    """
-    infos: dict[str, Any] = {}
-    items = list(flat.items())
-    if detail:
-        items.append((DETAIL_KEY, _vector_layout(nested_terms(flat), num_envs, False)))
-    for key, values in items:
-        infos[key] = values
-        infos["_" + key] = np.ones(num_envs, dtype=bool)
-    return infos
-
-
-class _TaskVectorEnv(VectorEnv):
+class _TaskVectorEnv(TaskView, VectorEnv):
     """Shared plumbing of the Gymnasium vector envs: W worlds, next-step autoreset."""
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20,
                                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def _setup(self, num_envs: int, scenario: str | Scenario, render_mode: str | None,
-               max_episode_steps: int | None, overrides: dict[str, Any],
-               task_minimal: bool, info_detail: bool) -> None:
+    def _setup_vector(self, num_envs: int, scenario: str | Scenario, render_mode: str | None,
+                      max_episode_steps: int | None, overrides: dict[str, Any],
+                      task_minimal: bool, info_detail: bool) -> None:
         self.num_envs = check("num_envs", num_envs, Integer(1, WORLDS_MAX))
-        render_mode = check("render_mode", render_mode, Choice((None, "rgb_array")))
-        self.info_detail = check_flag("info_detail", info_detail)
-        self.scenario = resolve_scenario(scenario, max_episode_steps, overrides,
-                                         "max_episode_steps")
-        self.task = FleetTask(self.scenario, self.num_envs, task_minimal)
+        self.render_mode = check("render_mode", render_mode, Choice((None, "rgb_array")))
+        self._setup(scenario, overrides, num_worlds=self.num_envs, minimal_obs=task_minimal,
+                    info_detail=info_detail, max_steps=max_episode_steps,
+                    steps_name="max_episode_steps")
         self.worlds = WorldBatch(self.task)
-        self.n_vehicles = self.task.n_vehicles
-        self.agent_ids = agent_ids(self.n_vehicles)
-        self.render_mode = render_mode
-        self.metadata = {**type(self).metadata,
-                         "render_fps": max(1, int(round(1.0 / self.scenario.dt)))}
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._obs: np.ndarray | None = None  # (W, N, D) of the task
         self._renderer: Any = None
 
     def _finish_spaces(self) -> None:
@@ -165,25 +100,17 @@ class _TaskVectorEnv(VectorEnv):
     def _view(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
-    def _flat_infos(self, err: np.ndarray, delta_s: np.ndarray, res: StepResult | None,
-                    live: np.ndarray) -> dict[str, Any]:
-        """Batched flat infos; zero terms and counts where not ``live`` (or ``res`` None)."""
-        raise NotImplementedError
-
-    def _infos(self, err: np.ndarray, delta_s: np.ndarray, res: StepResult | None,
-               live: np.ndarray) -> dict[str, Any]:
-        flat = self._flat_infos(err, delta_s, res, live)
-        assert self.worlds.state is not None  # restarted worlds already re-drawn
-        for key, value in condition_infos(self.task.core, self.worlds.state).items():
-            flat[key] = self._per_world(value)  # S8: realised conditions
-        return _vector_layout(flat, self.num_envs, self.info_detail)
-
-    def _per_world(self, value: np.ndarray) -> np.ndarray:
-        """A (W, N) per-vehicle info as this view reports it."""
-        raise NotImplementedError
-
     def _reward(self, res: StepResult) -> np.ndarray:
         raise NotImplementedError
+
+    def _flat_infos(self, columns: dict[str, np.ndarray], rewards: np.ndarray
+                    ) -> dict[str, Any]:
+        """The view's batched flat infos from the task's columns (:mod:`coordpf_env.infos`)."""
+        raise NotImplementedError
+
+    def _infos(self, columns: dict[str, np.ndarray], rewards: np.ndarray) -> dict[str, Any]:
+        return vector_layout(self._flat_infos(columns, rewards), self.num_envs,
+                             self.info_detail)
 
     # -- API
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
@@ -193,14 +120,12 @@ class _TaskVectorEnv(VectorEnv):
         if isinstance(seed, int | np.integer):
             super().reset(seed=int(seed))
         self.worlds.seed(seeds)
-        self._obs = self.worlds.reset()
+        ev = self.worlds.reset()
+        assert self.worlds.state is not None
+        self._started(self.worlds.state, ev.frame, ev.obs)
         self._autoreset[:] = False
-        state = self.worlds.state
-        assert state is not None
-        frame = self.task.core.frame(state)
-        infos = self._infos(self.task.core.formation_error(state, frame), frame.obs.delta_s,
-                            None, np.zeros(self.num_envs, dtype=bool))
-        return self._view(self._obs), infos
+        infos = self._infos(self._columns(), np.zeros((self.num_envs, self.n_vehicles)))
+        return self._view(ev.obs), infos
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                  np.ndarray, dict[str, Any]]:
@@ -212,26 +137,25 @@ class _TaskVectorEnv(VectorEnv):
         live = ~restart
         act = self._joint_action(actions, live)
         res = self.task.step(state, act)
-        obs, frame = res.obs, res.frame
+        obs, rewards = res.obs, np.where(live[:, None], res.reward, 0.0)
         reward = self._reward(res)
         terminated, truncated = res.terminated, res.truncated
-        err = self.task.core.formation_error(res.state, frame)
-        delta_s = frame.obs.delta_s
-        if restart.any():
-            ended = np.flatnonzero(restart)
-            obs[ended] = self.worlds.restart(res.state, ended)
-            fresh = self.task.core.frame(res.state)  # only the restarted rows are used
-            err = err.copy()
-            err[ended] = self.task.core.formation_error(res.state, fresh)[ended]
-            delta_s = np.where(restart[:, None], fresh.obs.delta_s, delta_s)
+        frame = res.frame
+        ended = np.flatnonzero(restart)
+        if ended.size:  # the restarting sub-envs: their new episode's first frame and obs
+            fresh = self.worlds.restart(res.state, ended)
+            obs[ended] = fresh.obs
+            frame = frame.splice(ended, fresh.frame)
             reward = np.where(restart, 0.0, reward)
             terminated = terminated & live
             truncated = truncated & live
         self.worlds.state = res.state
-        self._obs = obs
+        self._stepped(res)
+        self._frame, self._obs = frame, obs
         self._autoreset = terminated | truncated
-        infos = self._infos(err, delta_s, res, live)  # a restarting sub-env: reset values
-        return self._view(obs), reward, terminated, truncated, infos
+        # a restarting sub-env reports its reset values (zero terms and counts)
+        columns = self.task.infos.columns(res.state, frame, res, live)
+        return self._view(obs), reward, terminated, truncated, self._infos(columns, rewards)
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One RGB frame per sub-env for ``render_mode='rgb_array'`` (None otherwise)."""
@@ -246,15 +170,12 @@ class _TaskVectorEnv(VectorEnv):
             from coordpf_env.render import TaskRenderer  # lazy: drawing library
 
             self._renderer = TaskRenderer(self.scenario, "rgb_array", self.metadata["render_fps"])
-        frame = self.task.core.frame(state)
-        return tuple(self._renderer.frame(state, frame, w) for w in range(self.num_envs))
+        return tuple(self._renderer.frame(state, self.frame, w) for w in range(self.num_envs))
 
     def _check_finite(self, per: np.ndarray, live: np.ndarray) -> None:
         """ValueError naming the sub-env and vehicle of a non-finite live action."""
-        finite = np.isfinite(per).all(axis=-1) | ~live[:, None]
-        if not finite.all():
-            w, i = (int(v[0]) for v in np.nonzero(~finite))
-            check_action(per[w, i], f"action for sub-env {w} ({self.agent_ids[i]})")
+        check_finite_rows(per, lambda k: f"action for sub-env {k[0]} ({self.agent_ids[k[1]]})",
+                          live[:, None])
 
 
 class FleetVectorEnv(_TaskVectorEnv):
@@ -279,8 +200,8 @@ class FleetVectorEnv(_TaskVectorEnv):
                  max_episode_steps: int | None = None, info_detail: bool = False,
                  **overrides: Any) -> None:
         self.minimal_obs = check_flag("minimal_obs", minimal_obs)
-        self._setup(num_envs, scenario, render_mode, max_episode_steps, overrides,
-                    self.minimal_obs, info_detail)
+        self._setup_vector(num_envs, scenario, render_mode, max_episode_steps, overrides,
+                           self.minimal_obs, info_detail)
         n = self.n_vehicles
         self.single_observation_space = spaces.Box(np.tile(self.task.obs_low, n),
                                                    np.tile(self.task.obs_high, n),
@@ -302,21 +223,9 @@ class FleetVectorEnv(_TaskVectorEnv):
     def _reward(self, res: StepResult) -> np.ndarray:
         return np.mean(res.reward, axis=1)
 
-    def _per_world(self, value: np.ndarray) -> np.ndarray:
-        return value.copy()
-
-    def _flat_infos(self, err: np.ndarray, delta_s: np.ndarray, res: StepResult | None,
-                    live: np.ndarray) -> dict[str, Any]:
-        w, n = self.num_envs, self.n_vehicles
-        if res is None:
-            terms, rewards, clipped = None, np.zeros((w, n)), np.zeros(w, dtype=np.int64)
-        else:
-            terms = {k: np.where(live, np.mean(v, axis=1), 0.0) for k, v in res.terms.items()}
-            rewards = np.where(live[:, None], res.reward, 0.0)
-            clipped = np.where(live, res.clipped.sum(axis=1), 0)
-        return {"delta_s": np.array(delta_s), "formation_error": np.array(err),
-                "agent_rewards": rewards, "clipped_actions": clipped,
-                **reward_infos(terms, (w,))}
+    def _flat_infos(self, columns: dict[str, np.ndarray], rewards: np.ndarray
+                    ) -> dict[str, Any]:
+        return fleet_infos(columns, rewards)
 
 
 class SingleVehicleVectorEnv(_TaskVectorEnv):
@@ -348,8 +257,8 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
                  others: Policy | None = None, max_episode_steps: int | None = None,
                  info_detail: bool = False, **overrides: Any) -> None:
         self.minimal_obs = check_flag("minimal_obs", minimal_obs)
-        self._setup(num_envs, scenario, render_mode, max_episode_steps, overrides, False,
-                    info_detail)
+        self._setup_vector(num_envs, scenario, render_mode, max_episode_steps, overrides, False,
+                           info_detail)
         self.vehicle, self.others = learned_vehicle_and_others(self.scenario, vehicle, others)
         self.agent_id = self.agent_ids[self.vehicle]
         # the learned vehicle's layout (the task observes the full one, for the others)
@@ -392,16 +301,6 @@ class SingleVehicleVectorEnv(_TaskVectorEnv):
     def _reward(self, res: StepResult) -> np.ndarray:
         return res.reward[:, self.vehicle].copy()
 
-    def _per_world(self, value: np.ndarray) -> np.ndarray:
-        return value[:, self.vehicle].copy()
-
-    def _flat_infos(self, err: np.ndarray, delta_s: np.ndarray, res: StepResult | None,
-                    live: np.ndarray) -> dict[str, Any]:
-        i, w = self.vehicle, self.num_envs
-        if res is None:
-            terms, clipped = None, np.zeros(w, dtype=np.int64)
-        else:
-            terms = {k: np.where(live, v[:, i], 0.0) for k, v in res.terms.items()}
-            clipped = np.where(live, res.clipped[:, i], 0)
-        return {"delta_s": delta_s[:, i].copy(), "formation_error": err[:, i].copy(),
-                "clipped_actions": clipped, **reward_infos(terms, (w,))}
+    def _flat_infos(self, columns: dict[str, np.ndarray], rewards: np.ndarray
+                    ) -> dict[str, Any]:
+        return vehicle_infos(columns, self.vehicle)

@@ -35,8 +35,8 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from coordpf_env import validate as V
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.jit import equation
-from coordpf_env.paths import FloatArray
 from coordpf_env.validate import Number, spec, validate_fields
 
 __all__ = [
@@ -51,6 +51,8 @@ __all__ = [
 
 #: Largest mass [kg], inertia [kg m^2], damping coefficient and input bound accepted.
 PHYSICAL_MAX = 1e6
+#: each model's code in the compiled step (:func:`model_rates` dispatches on it)
+KINEMATIC_MODEL, UNICYCLE_MODEL, AUV_MODEL = 0, 1, 2
 
 
 def _positive(unit: str) -> Any:
@@ -87,14 +89,18 @@ class VehicleModel:
     extra_rows: ClassVar[tuple[str, ...]] = ()
     #: optional observation fields the model's controller needs (S9)
     obs_fields: ClassVar[tuple[str, ...]] = ()
+    #: the model's code in the compiled step (:func:`model_rates`)
+    code: ClassVar[int] = KINEMATIC_MODEL
+    #: the parameters the compiled step reads (attributes, in :func:`model_rates`' order)
+    kernel_fields: ClassVar[tuple[str, ...]] = ()
 
     def input_bounds(self) -> tuple[float, float]:  # pragma: no cover - abstract
         """Physical magnitude of the two normalised action components."""
         raise NotImplementedError
 
     def kernel_params(self) -> list[float]:
-        """The model's parameters as the compiled step reads them (none: kinematic)."""
-        return []
+        """The values of :attr:`kernel_fields`: the model's parameters in the compiled step."""
+        return [float(getattr(self, name)) for name in self.kernel_fields]
 
     def top_speed(self) -> float:
         """Steady forward speed at full forward input (inf for the kinematic model) [m/s]."""
@@ -116,8 +122,22 @@ class Kinematic(VehicleModel):
         raise NotImplementedError("the kinematic model scales by Scenario.limits (a_max, r_max)")
 
 
+class ForceTorqueModel(VehicleModel):
+    """Base of the S9 models driven by a surge force F and a yaw torque N (Gamma), each
+    bounded: |F| <= ``force_max`` [N], |N| <= ``torque_max`` [N m]."""
+
+    force_max: float
+    torque_max: float
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    def input_bounds(self) -> tuple[float, float]:
+        return self.force_max, self.torque_max
+
+
 @dataclass(frozen=True)
-class DynamicUnicycle(VehicleModel):
+class DynamicUnicycle(ForceTorqueModel):
     """Paper eq. 2 with linear damping (SPEC S9): a wheeled robot driven by force and torque.
 
     ``v' = (F - d_v v) / m``, ``r' = (N - d_r r) / I``, |F| <= force_max, |N| <= torque_max.
@@ -134,6 +154,8 @@ class DynamicUnicycle(VehicleModel):
     name: ClassVar[str] = "dynamic_unicycle"
     extra_rows: ClassVar[tuple[str, ...]] = ("r",)
     obs_fields: ClassVar[tuple[str, ...]] = ("r",)
+    code: ClassVar[int] = UNICYCLE_MODEL
+    kernel_fields: ClassVar[tuple[str, ...]] = ("mass", "inertia", "d_v", "d_r")
 
     mass: float = field(default=10.0, metadata=_positive("kg"))
     inertia: float = field(default=0.5, metadata=_positive("kg m^2"))
@@ -141,12 +163,6 @@ class DynamicUnicycle(VehicleModel):
     d_r: float = field(default=0.5, metadata=_positive("kg m^2/s"))
     force_max: float = field(default=20.0, metadata=_positive("N"))
     torque_max: float = field(default=5.0, metadata=_positive("N m"))
-
-    def __post_init__(self) -> None:
-        validate_fields(self)
-
-    def input_bounds(self) -> tuple[float, float]:
-        return self.force_max, self.torque_max
 
     def top_speed(self) -> float:
         return self.force_max / self.d_v
@@ -162,15 +178,11 @@ class DynamicUnicycle(VehicleModel):
     def rates(self, v: FloatArray, r: FloatArray, force: FloatArray, torque: FloatArray
               ) -> tuple[FloatArray, FloatArray]:
         """S9 / paper eq. 2: (v', r') under force F [N] and torque N [N m]."""
-        return unicycle_rates(v, r, force, torque, self.mass, self.inertia, self.d_v, self.d_r)
-
-    def kernel_params(self) -> list[float]:
-        """The parameters of :func:`unicycle_rates`, in order (the compiled step's)."""
-        return [self.mass, self.inertia, self.d_v, self.d_r]
+        return unicycle_rates(v, r, force, torque, *self.kernel_params())
 
 
 @dataclass(frozen=True)
-class AUV3DOF(VehicleModel):
+class AUV3DOF(ForceTorqueModel):
     """Underactuated 3-DOF AUV in the standard manoeuvring form (SPEC S9; module docstring).
 
     Defaults: REMUS 100 from Prestero (2001), "Verification of a six-degree of freedom
@@ -218,6 +230,9 @@ class AUV3DOF(VehicleModel):
     name: ClassVar[str] = "auv3dof"
     extra_rows: ClassVar[tuple[str, ...]] = ("r", "sway")
     obs_fields: ClassVar[tuple[str, ...]] = ("r", "sway", "beta")
+    code: ClassVar[int] = AUV_MODEL
+    kernel_fields: ClassVar[tuple[str, ...]] = ("m_u", "m_v", "m_r", "d_u1", "d_u2", "d_v1",
+                                                "d_v2", "d_r1", "d_r2")
 
     mass: float = field(default=30.48, metadata=_positive("kg"))
     inertia: float = field(default=3.45, metadata=_positive("kg m^2"))
@@ -234,7 +249,7 @@ class AUV3DOF(VehicleModel):
     torque_max: float = field(default=3.0, metadata=_positive("N m"))
 
     def __post_init__(self) -> None:
-        validate_fields(self)
+        super().__post_init__()
         for axis in ("u", "v", "r"):
             lin, quad = getattr(self, f"d_{axis}1"), getattr(self, f"d_{axis}2")
             if lin + quad <= 0.0:
@@ -256,9 +271,6 @@ class AUV3DOF(VehicleModel):
     def m_r(self) -> float:
         """Yaw inertia I_z - N_rdot [kg m^2]."""
         return self.inertia - self.n_rdot
-
-    def input_bounds(self) -> tuple[float, float]:
-        return self.force_max, self.torque_max
 
     def top_speed(self) -> float:
         """Straight-line steady surge speed at F = force_max: d_u(u) = F solved for u."""
@@ -316,11 +328,6 @@ class AUV3DOF(VehicleModel):
         """S9: (u', v', r') under surge force F [N] and yaw torque Gamma [N m]."""
         return auv_rates(u, v, r, force, torque, *self.kernel_params())
 
-    def kernel_params(self) -> list[float]:
-        """The parameters of :func:`auv_rates`, in order (the compiled step's)."""
-        return [self.m_u, self.m_v, self.m_r, self.d_u1, self.d_u2, self.d_v1, self.d_v2,
-                self.d_r1, self.d_r2]
-
 
 # The model equations as functions of numbers or arrays: the one home of S9's rates,
 # called by the models' methods and compiled into the fused step (coordpf_env.step_kernel).
@@ -354,6 +361,21 @@ def auv_rates(u: FloatArray, v: FloatArray, r: FloatArray, force: FloatArray,
     u_dot = (force + m_v * v * r - damping(u, d_u1, d_u2)) / m_u
     r_dot = (torque + (m_u - m_v) * u * v - damping(r, d_r1, d_r2)) / m_r
     return u_dot, sway_rate(u, v, r, m_u, m_v, d_v1, d_v2), r_dot
+
+
+@equation
+def model_rates(code: int, u: FloatArray, v: FloatArray, r: FloatArray, force: FloatArray,
+                torque: FloatArray, params: np.ndarray, at: int
+                ) -> tuple[FloatArray, FloatArray | float, FloatArray]:
+    """S9: (u', v', r') of the dynamic model ``code`` (:attr:`VehicleModel.code`) whose
+    :meth:`~VehicleModel.kernel_params` are ``params[at:]``; v' = 0 for a model without
+    a sway row. The compiled step's one dispatch on the model."""
+    p = params
+    if code == AUV_MODEL:
+        return auv_rates(u, v, r, force, torque, p[at], p[at + 1], p[at + 2], p[at + 3],
+                         p[at + 4], p[at + 5], p[at + 6], p[at + 7], p[at + 8])
+    u_dot, r_dot = unicycle_rates(u, r, force, torque, p[at], p[at + 1], p[at + 2], p[at + 3])
+    return u_dot, 0.0, r_dot
 
 
 def _steady(lin: float, quad: float, force: float) -> float:
@@ -390,17 +412,17 @@ def _power_balance(lin: float, quad: float, force: float, surplus: float) -> flo
     return hi
 
 
-_MODELS: dict[str, type[VehicleModel]] = {
+#: the models by name (``Scenario(vehicle=...)`` accepts each name: default parameters)
+MODELS: dict[str, type[VehicleModel]] = {
     m.name: m for m in (Kinematic, DynamicUnicycle, AUV3DOF)}
 #: Names accepted by ``Scenario(vehicle=...)`` (each model with its default parameters).
-VEHICLE_NAMES: tuple[str, ...] = tuple(_MODELS)
+VEHICLE_NAMES: tuple[str, ...] = tuple(MODELS)
 #: Spec of ``Scenario.vehicle``: a model instance or one of the names.
-VEHICLE_SPEC = V.AnyOf((V.Instance((Kinematic, DynamicUnicycle, AUV3DOF)),
-                        V.Choice(VEHICLE_NAMES)))
+VEHICLE_SPEC = V.AnyOf((V.Instance(tuple(MODELS.values())), V.Choice(VEHICLE_NAMES)))
 
 
 def as_vehicle(value: VehicleModel | str) -> VehicleModel:
     """A model instance from an instance or a name (default parameters)."""
     if isinstance(value, VehicleModel):
         return value
-    return _MODELS[value]()
+    return MODELS[value]()

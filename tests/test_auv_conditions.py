@@ -89,14 +89,14 @@ def _run(sc: Scenario, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarra
     task = FleetTask(sc, 1)
     policy = lyapunov_policy(sc)
     state, frame, obs = task.reset(np.random.default_rng(seed))
-    qs, fe, ob = [state.q[:, 0].copy()], [task.core.formation_error(state, frame)[0]], [obs[0]]
+    qs, fe, ob = [state.q[:, 0].copy()], [frame.formation_error[0].copy()], [obs[0]]
     for _ in range(sc.max_steps):
         act, _ = policy.predict(obs[0])
         res = task.step(state, act[None].astype(np.float64))
         assert not res.terminated.any()
         state, obs = res.state, res.obs
         qs.append(state.q[:, 0].copy())
-        fe.append(task.core.formation_error(state, res.frame)[0])
+        fe.append(res.frame.formation_error[0].copy())
         ob.append(obs[0])
     return np.array(qs), np.array(fe), np.array(ob)
 

@@ -20,13 +20,13 @@ def _run(scenario, policy, steps: int | None = None) -> tuple[np.ndarray, np.nda
     """(q history (T+1, rows, N), formation error (T+1, N)) of one world from seed 0."""
     task = FleetTask(scenario, 1)
     state, frame, obs = task.reset(np.random.default_rng(0))
-    qs, fe = [state.q[:, 0].copy()], [task.core.formation_error(state, frame)[0]]
+    qs, fe = [state.q[:, 0].copy()], [frame.formation_error[0].copy()]
     for _ in range(steps if steps is not None else scenario.max_steps):
         act, _ = policy.predict(obs[0])
         res = task.step(state, act[None].astype(np.float64))
         state, obs = res.state, res.obs
         qs.append(state.q[:, 0].copy())
-        fe.append(task.core.formation_error(state, res.frame)[0])
+        fe.append(res.frame.formation_error[0].copy())
         assert not res.terminated.any()
     return np.array(qs), np.array(fe)
 

@@ -24,11 +24,11 @@ def test_shipped_policy_files_are_small_and_complete() -> None:
 
 
 def test_ppo_spec_resolves_to_the_shipped_policy() -> None:
-    from agents.policies import PPOPolicy
+    from agents.policies import TrainedPolicy
 
     sc = bs.SCENARIOS["circle"]
     policy = bs.make_policy("ppo", sc, ())
-    assert isinstance(policy, PPOPolicy)
+    assert isinstance(policy, TrainedPolicy)
     assert Path(policy.source).parent == bs.PRETRAINED
     assert bs.parse_args(["--suite", "mini"]).entries[-1].label == "ppo"  # in the defaults
 

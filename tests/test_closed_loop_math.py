@@ -50,9 +50,9 @@ def closed_loop(core: FleetCore, state: FleetState, steps: int, gains: LyapunovG
     ctrl = LyapunovController(gains, core.scenario.limits)
     states, accels = [state], []
     for _ in range(steps):
-        a, r = ctrl.command(core.observe(core.frame(state)))
+        a, r = ctrl.command(core.evaluate(state).obs)
         accels.append(a)
-        state = core.step(state, a, r)
+        state, _ = core.step(state, np.stack([a / core.a_max, r / core.r_max], axis=-1))
         states.append(state)
     return states, accels
 

@@ -1,4 +1,4 @@
-"""The compiled step's numerical contract (issue 13) and its own rules.
+"""The compiled step's numerical contract and its own rules.
 
 - Every preset's trajectory (1,000 steps, two worlds, the commands the reference
   controller gave the numpy core, replayed) agrees with the numpy core it replaced,
@@ -6,7 +6,8 @@
   commit 8f818de: state and reward to 1e-12 relative, the float32 observation to one
   float32 rounding.
 - The ideal world's one-call step (``FleetCore.advance``) equals the general path
-  (``FleetCore.step`` then ``FleetCore.evaluate``) bit for bit.
+  (``FleetCore.step`` then ``FleetCore.evaluate``) bit for bit; the action rule (clip,
+  count, scale) and the S8c actuator in the compiled step equal their formulas.
 - Seeded episodes are bit-identical run to run (across worker counts: the vector
   equivalence tests, ``tests/test_vector_equivalence.py``).
 - A blown-up state gives NaN geometry, terminates, and keeps outputs finite.
@@ -85,11 +86,14 @@ def test_advance_equals_step_then_evaluate(name: str) -> None:
     state = core.initial_state(rng)
     for _ in range(5):
         action = rng.uniform(-1.3, 1.3, (3, sc.n_vehicles, 2))
-        new, ev, act, a, r, clipped = core.advance(state, action)
-        np.testing.assert_array_equal(act, np.clip(action, -1, 1))
-        np.testing.assert_array_equal(clipped, np.count_nonzero(np.abs(action) > 1, axis=-1))
-        ref = core.step(state, a, r)
-        ref_ev = core.evaluate(ref, act)
+        new, cmd, ev = core.advance(state, action)
+        np.testing.assert_array_equal(cmd.action, np.clip(action, -1, 1))
+        np.testing.assert_array_equal(cmd.clipped, np.count_nonzero(np.abs(action) > 1, axis=-1))
+        scale = np.array(core.input_max)
+        np.testing.assert_array_equal(np.stack([cmd.accel, cmd.yaw_rate], axis=-1),
+                                      np.clip(action, -1, 1) * scale)
+        ref, ref_cmd = core.step(state, action)
+        ref_ev = core.evaluate(ref, ref_cmd.action)
         np.testing.assert_array_equal(new.q, ref.q)
         np.testing.assert_array_equal(new.t, ref.t)
         np.testing.assert_array_equal(ev.obs, ref_ev.obs)

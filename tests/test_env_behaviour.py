@@ -205,7 +205,7 @@ def test_reward_terms_and_infos() -> None:
             assert -sum(weights) <= rewards[a] <= 0.0
             assert terms["termination"] == 0.0
             assert infos[a]["delta_s"] == env.frame.obs.delta_s[0, i]
-            err = env.task.core.formation_error(env.sim_state, env.frame)[0, i]
+            err = env.frame.formation_error[0, i]
             assert infos[a]["formation_error"] == err
     assert infos["vehicle_0"]["delta_s"] == 0.0
 

@@ -35,7 +35,7 @@ SCATTERED = RandomStart(sigma0=(0.0, 150.0), along=(-8.0, 8.0), cross=(-4.0, 4.0
 
 def reported_error(core: FleetCore, state: FleetState) -> np.ndarray:
     """The core's S7 formation error (W, N) (the one place Frame is read)."""
-    return core.formation_error(state, core.frame(state))
+    return core.frame(state).formation_error
 
 
 def scattered_state(sc: Scenario, seed: int, rabbit_shift: float = 3.0

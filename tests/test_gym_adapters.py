@@ -13,13 +13,14 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-from baselines.envs import single_vehicle_env
+from baselines.envs import SINGLE_VEHICLE_ID, single_vehicle_env
+from baselines.envs import register_envs as register_single_vehicle
 from baselines.lyapunov import LyapunovController
 from coordpf_env.env import parallel_env
 from coordpf_env.gym_env import FleetEnv, SingleVehicleEnv
 from coordpf_env.observation import MINIMAL_DIM, OBS_DIM
 from coordpf_env.policy import ZeroPolicy
-from coordpf_env.registration import FLEET_ID, SINGLE_VEHICLE_ID, register_envs
+from coordpf_env.registration import FLEET_ID, register_envs
 from coordpf_env.reward import TERMS
 from coordpf_env.scenario import FixedStart, get_scenario
 from coordpf_env.simulate import simulate
@@ -30,6 +31,7 @@ IDS = [FLEET_ID, SINGLE_VEHICLE_ID]
 @pytest.fixture(autouse=True)
 def _registered() -> None:
     register_envs()
+    register_single_vehicle()
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -54,6 +56,7 @@ def test_make_and_specs() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         register_envs()  # idempotent
+        register_single_vehicle()
         fleet = gymnasium.make(FLEET_ID, scenario="line")
         single = gymnasium.make(SINGLE_VEHICLE_ID, scenario="line", vehicle=2)
     assert isinstance(fleet.unwrapped, FleetEnv)
@@ -66,13 +69,27 @@ def test_make_and_specs() -> None:
 
 
 def test_import_coordpf_env_registers() -> None:
-    """A fresh interpreter: ``import coordpf_env`` alone makes every id available."""
-    code = ("import coordpf_env, gymnasium, pettingzoo; "
-            f"gymnasium.make({FLEET_ID!r}); gymnasium.make({SINGLE_VEHICLE_ID!r}); "
-            "pettingzoo.make('parallel', 'coordpf/CoordPF-v0')")
+    """A fresh interpreter: ``import coordpf_env`` alone makes the env layer's ids available,
+    and Gymnasium's ``module:id`` form imports the layer that registers the single-vehicle
+    view (its reference controller is that layer's)."""
+    code = ("import sys, coordpf_env, gymnasium, pettingzoo; "
+            f"gymnasium.make({FLEET_ID!r}); "
+            "pettingzoo.make('parallel', 'coordpf/CoordPF-v0'); "
+            f"assert {SINGLE_VEHICLE_ID!r} not in gymnasium.registry; "
+            "assert 'baselines' not in sys.modules; "
+            f"gymnasium.make('baselines:' + {SINGLE_VEHICLE_ID!r}, scenario='line')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_registration_names_only_the_env_layer() -> None:
+    """Every entry point the env layer registers is in the env layer."""
+    from coordpf_env import registration
+
+    points = [*registration.PETTINGZOO_ENVS.values(),
+              *(p for pair in registration.GYMNASIUM_ENVS.values() for p in pair)]
+    assert points and all(p.startswith("coordpf_env.") for p in points), points
 
 
 # --------------------------------------------------------------------------- FleetEnv

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from baselines.envs import single_vehicle_env, single_vehicle_vector_env
+from baselines.envs import SINGLE_VEHICLE_ID, single_vehicle_env, single_vehicle_vector_env
+from baselines.envs import register_envs as register_single_vehicle
 from coordpf_env.gym_env import FleetEnv
-from coordpf_env.registration import FLEET_ID, SINGLE_VEHICLE_ID, register_envs
+from coordpf_env.registration import FLEET_ID, register_envs
 from coordpf_env.scenario import SCENARIOS, get_scenario
 from coordpf_env.vector import FleetVectorEnv, SingleVehicleVectorEnv
 
@@ -127,6 +128,7 @@ def test_seeding() -> None:
 
 def test_make_vec_uses_the_vector_entry_point() -> None:
     register_envs()
+    register_single_vehicle()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         fleet = gym.make_vec(FLEET_ID, num_envs=2, scenario="sine")

@@ -36,8 +36,9 @@ def _run(name: str, seed: int = 0):
     accel = rng.uniform(0.0, 0.2, size=(WORLDS, n))  # keeps 0 < v < v_max throughout
     yaw = rng.uniform(-0.3, 0.3, size=(WORLDS, n))
     states, frames = [state], [core.frame(state)]
+    action = np.stack([accel / core.a_max, yaw / core.r_max], axis=-1)  # limits of 1: exact
     for _ in range(STEPS):
-        state = core.step(state, accel, yaw)
+        state, _ = core.step(state, action)
         states.append(state)
         frames.append(core.frame(state))
     return core, accel, yaw, states, frames
@@ -95,7 +96,7 @@ def test_unicycle_matches_closed_form() -> None:
     r = np.array([[0.4, -0.7], [0.0, 0.9]])
     n_steps = 40
     for _ in range(n_steps):
-        state = core.step(state, a, r)
+        state, _ = core.step(state, np.stack([a / core.a_max, r / core.r_max], axis=-1))
     t = n_steps * sc.dt
     q0 = core.initial_state(np.random.default_rng(0)).q
     xg, wg = np.polynomial.legendre.leggauss(40)
@@ -134,11 +135,11 @@ def test_speed_bounds_block_acceleration() -> None:
     core = FleetCore(sc, 1)
     state = core.initial_state(np.random.default_rng(0))
     n = core.n
-    for _ in range(50):
-        state = core.step(state, np.full((1, n), -5.0), np.zeros((1, n)))
+    for _ in range(50):  # full braking (the action is clipped to -1)
+        state, _ = core.step(state, np.stack([np.full((1, n), -5.0), np.zeros((1, n))], -1))
     np.testing.assert_array_equal(state.q[V], 0.0)
     for _ in range(200):
-        state = core.step(state, np.full((1, n), 5.0), np.zeros((1, n)))
+        state, _ = core.step(state, np.stack([np.full((1, n), 5.0), np.zeros((1, n))], -1))
     np.testing.assert_allclose(state.q[V], core.v_max)
 
 

@@ -21,7 +21,7 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import VecNormalize  # noqa: E402
 
 from agents import run_folder as rf  # noqa: E402
-from agents.policies import PRETRAINED, PPOPolicy, load_policy  # noqa: E402
+from agents.policies import PRETRAINED, TrainedPolicy, load_policy  # noqa: E402
 from agents.vec_env import CoordPFVecEnv  # noqa: E402
 from coordpf import cli  # noqa: E402
 from coordpf_env.scenario import get_scenario  # noqa: E402
@@ -75,7 +75,7 @@ def run(template: Path, tmp_path: Path) -> Path:
 def test_state_round_trip_matches_the_live_model_bit_for_bit(run: Path) -> None:
     model, env = _model()
     policy = load_policy(str(run / rf.MODEL_DIR), "line")
-    assert isinstance(policy, PPOPolicy) and policy.num_timesteps == 160
+    assert isinstance(policy, TrainedPolicy) and policy.num_timesteps == 160
     obs = np.random.default_rng(1).normal(size=(64, 10)) * 5
     want = np.clip(model.predict(env.normalize_obs(obs.astype(np.float32)),
                                  deterministic=True)[0], -1, 1)
@@ -124,7 +124,7 @@ def test_shipped_policy_equals_the_legacy_load() -> None:
     """agents/convert_legacy.py's output acts exactly like SB3's unpickled originals."""
     new = load_policy("ppo", "paper")
     old = load_policy(str(LEGACY), "paper", trust=True)
-    assert isinstance(new, PPOPolicy) and isinstance(old, PPOPolicy)
+    assert isinstance(new, TrainedPolicy) and isinstance(old, TrainedPolicy)
     assert new.num_timesteps == old.num_timesteps == 4_520_256
     scale = np.array([20, 20, 1, 50, 1, 0.05, 0.005, 30, 1, 10])
     obs = np.random.default_rng(0).normal(size=(512, 10)) * scale

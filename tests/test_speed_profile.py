@@ -84,7 +84,7 @@ def test_observation_carries_the_profile_and_its_rate() -> None:
     state, frame, _ = task.reset(np.random.default_rng(3))
     state.t[:] = [0.0, 7.0, 19.5, 33.0]
     frame = task.core.frame(state)
-    o = unpack(task.observe(frame))
+    o = unpack(task.evaluate(state).obs)
     t = state.t
     np.testing.assert_allclose(o.v_d[:, 0], prof.value(t), rtol=1e-6)
     np.testing.assert_allclose(o.v_d_dot[:, 0], prof.rate(t), rtol=1e-5, atol=1e-7)

@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from agents.evaluate import evaluate  # noqa: E402
-from agents.policies import PPOPolicy, load_policy, vecnormalize_file  # noqa: E402
+from agents.policies import TrainedPolicy, load_policy, vecnormalize_file  # noqa: E402
 from agents.train import load_config, parse_set, scenario_from_entry, train_ppo  # noqa: E402
 from baselines.lyapunov import LyapunovController  # noqa: E402
 from coordpf import cli  # noqa: E402
@@ -179,7 +179,7 @@ def test_short_ppo_run_improves_saves_reloads_and_evaluates(tmp_path) -> None:
 
     # the reloaded policy acts on raw observations; the eval CLI reproduces it
     policy = load_policy(str(run), "line")
-    assert isinstance(policy, PPOPolicy) and policy.num_timesteps == best_meta["num_timesteps"]
+    assert isinstance(policy, TrainedPolicy) and policy.num_timesteps == best_meta["num_timesteps"]
     assert not np.array_equal(policy.normalise(np.ones((1, 10))), np.ones((1, 10)))
     out = tmp_path / "eval.json"
     assert cli.main(["eval", "--policy", str(run), "--scenario", "line", "--episodes", "3",
@@ -195,7 +195,7 @@ def test_short_ppo_run_improves_saves_reloads_and_evaluates(tmp_path) -> None:
     fresh = PPO("MlpPolicy", make_vec_env(load_config("line", n_worlds=1)), seed=0,
                 device="cpu", policy_kwargs={"net_arch": [64, 64]})
     before = np.mean([m["formation_rms"] for m in
-                      evaluate(PPOPolicy(fresh), "line", 3, EVAL_SEED).episodes])
+                      evaluate(TrainedPolicy(fresh), "line", 3, EVAL_SEED).episodes])
     after = np.mean([m["formation_rms"] for m in cli_metrics])
     assert after < 0.6 * before, (before, after)
 

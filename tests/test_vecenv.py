@@ -114,7 +114,7 @@ def test_truncation_autoreset_same_step() -> None:
     assert np.all(state.steps == 0) and np.all(state.t == 0.0)
     assert np.all(before.steps == SHORT.max_steps - 1)
     # the returned observation is the fresh world's
-    fresh = env.blocks[0].task.observe(env.blocks[0].task.core.frame(state)).reshape(-1, OBS_DIM)
+    fresh = env.blocks[0].task.evaluate(state).obs.reshape(-1, OBS_DIM)
     np.testing.assert_array_equal(obs, fresh)
     # next step continues normally
     obs, rew, done, infos = env.step(random_actions(env, rng))
@@ -213,8 +213,7 @@ def test_get_set_attr_env_method_and_is_wrapped() -> None:
         env.get_attr("world", [6])
     env.seed(0)
     obs = env.reset()
-    frame = env.blocks[0].task.core.frame(env.blocks[0].worlds.state)
-    got = env.env_method("observe", frame, indices=[0])[0]
+    got = env.env_method("evaluate", env.blocks[0].worlds.state, indices=[0])[0].obs
     np.testing.assert_array_equal(got.reshape(-1, OBS_DIM), obs)
     with pytest.raises(ValueError, match="not callable"):
         env.env_method("obs_dim")

@@ -73,7 +73,7 @@ class _TaskRef:
         t, tr = bool(res.terminated[0]), bool(res.truncated[0])
         if t or tr:
             self.task.core.reset_worlds(self.state, np.array([True]), self.rng)
-            self.obs = self.task.observe(self.task.core.frame(self.state))[0]
+            self.obs = self.task.evaluate(self.state).obs[0]
         else:
             self.obs = last
         return self.obs, res.reward[0].astype(np.float32), t, tr, last
