@@ -12,9 +12,14 @@ Python float/int (per-agent views) or a fixed-shape numpy array (fleet views):
   terms; they sum to the reward; 0.0 at reset).
 
 With operating conditions (S8) the realised disturbances and link events are added,
-per vehicle (:func:`condition_infos`, :data:`CONDITION_INFO_ROWS`): the water velocity
-at the vehicle, the errors of its current measurement, the applied (lagged) command,
-and the sigma_1 link's age of information, packet arrivals and losses.
+per vehicle (:meth:`InfoSchema.conditions`, :data:`CONDITION_INFO_ROWS`): the water
+velocity at the vehicle, the errors of its current measurement, the applied (lagged)
+command, and the sigma_1 link's age of information, packet arrivals and losses.
+
+The schema is the task's (:class:`InfoSchema`, ``FleetTask.infos``): every key's
+per-vehicle values (W, N) in one place, from which each view takes its infos, per
+agent (:func:`vehicle_infos`) or per fleet (:func:`fleet_infos`, with the reward terms
+averaged and the clipped counts summed over the vehicles).
 
 ``info_detail=True`` (a constructor flag of every view) adds the nested
 ``reward_terms`` dict (term name -> the same values), at reset too; it is off by

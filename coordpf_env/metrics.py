@@ -47,7 +47,7 @@ class Trajectory:
     terminated: bool = False
     truncated: bool = False
     #: the realised operating conditions (S8) at each step boundary, (T+1, N) each, keyed
-    #: as in the infos (:func:`coordpf_env.infos.condition_infos`); empty without them
+    #: as in the infos (:meth:`coordpf_env.infos.InfoSchema.conditions`); empty without them
     conditions: dict[str, FloatArray] = field(default_factory=dict)
 
     @property
