@@ -212,6 +212,8 @@ class FleetCore:
         self._fixed_sigma = (self._project_fixed_start(scenario.start)
                              if isinstance(scenario.start, FixedStart) else None)
         self.kernel = self._kernel_constants()
+        #: the compiled step's leading arguments: the path's arrays, then the fleet's
+        self._fixed = (*self.path.kernel, *self.kernel)
         rows = np.array([SK.ROW[n] for n in self.obs_names], dtype=np.int64)
         mi = self.minimal_index
         self._layouts = {False: ObservationLayout(rows, self.obs_low.copy(), self.obs_high.copy()),
@@ -375,7 +377,7 @@ class FleetCore:
         action = np.ascontiguousarray(action, dtype=np.float64)
         rc = self.realised
         if rc is None:
-            SK.step(*self.path.kernel, *self.kernel, q, action, False, act, False,
+            SK.step(*self._fixed, q, action, False, act, False,
                     SK.NO_MEASUREMENT, SK.NO_DRIFT, act, act, a, r, clipped, out)
             return FleetState(out, t, steps, state.aux), Commands(act, clipped, a, r)
         aux = dict(state.aux)
@@ -384,7 +386,7 @@ class FleetCore:
         applied = np.empty((w, n, 2)) if actuated else act
         m = rc.measurement_noise(aux, state.steps)
         drift = rc.drift(aux, w) if rc.current_field is not None else SK.NO_DRIFT
-        SK.step(*self.path.kernel, *self.kernel, q, action, actuated, before, m is not None,
+        SK.step(*self._fixed, q, action, actuated, before, m is not None,
                 self._measurement(m), drift, act, applied, a, r, clipped, out)
         if actuated:
             aux["applied"] = applied
@@ -407,7 +409,7 @@ class FleetCore:
         w, n = q.shape[1], q.shape[2]
         t, steps = state.t + self.scenario.dt, state.steps + 1
         v1, v1_dot = self.leader(t)
-        layout = self._layouts[minimal]
+        rows, low, high = self._layouts[minimal]
         act = np.empty((w, n, 2))
         a, r = np.empty((w, n)), np.empty((w, n))
         clipped = np.empty((w, n), dtype=np.int64)
@@ -417,10 +419,10 @@ class FleetCore:
         terms = np.empty((len(TERMS), w, n))
         reward = np.empty((w, n))
         terminated = np.empty(w, dtype=np.bool_)
-        obs = np.empty((w, n, layout.rows.shape[0]), dtype=np.float32)
-        SK.advance(*self.path.kernel, *self.kernel, q, steps,
-                   np.ascontiguousarray(action, dtype=np.float64), v1, v1_dot, *layout, act, a,
-                   r, clipped, out, truth, extra, terms, reward, terminated, obs)
+        obs = np.empty((w, n, rows.shape[0]), dtype=np.float32)
+        SK.advance(*self._fixed, q, steps, np.ascontiguousarray(action, dtype=np.float64), v1,
+                   v1_dot, rows, low, high, act, a, r, clipped, out, truth, extra, terms, reward,
+                   terminated, obs)
         ev = Evaluation(self._frame(truth, truth, extra), obs, terms, reward, terminated)
         return FleetState(out, t, steps, state.aux), Commands(act, clipped, a, r), ev
 
@@ -461,13 +463,13 @@ class FleetCore:
         terms = np.empty((len(TERMS), w, n))
         reward = np.empty((w, n))
         terminated = np.empty(w, dtype=np.bool_)
-        layout = self._layouts[minimal]
-        obs = np.empty((w, n, layout.rows.shape[0]), dtype=np.float32)
+        rows, low, high = self._layouts[minimal]
+        obs = np.empty((w, n, rows.shape[0]), dtype=np.float32)
         rewarded = action is not None
         act = (np.ascontiguousarray(action, dtype=np.float64) if rewarded
                else SK.NO_ACTION)
-        SK.evaluate(*self.path.kernel, *self.kernel, q, state.steps, v1, v1_dot, sensed, meas,
-                    linked, sigma_hat, aoi, act, rewarded, *layout, truth, measured, extra,
+        SK.evaluate(*self._fixed, q, state.steps, v1, v1_dot, sensed, meas,
+                    linked, sigma_hat, aoi, act, rewarded, rows, low, high, truth, measured, extra,
                     terms, reward, terminated, obs)
         return Evaluation(self._frame(truth, measured, extra), obs, terms, reward, terminated)
 

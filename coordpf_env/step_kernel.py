@@ -516,6 +516,7 @@ def commands(fleet: np.ndarray, action: np.ndarray, actuated: bool, applied_befo
     physical commands ``a``, ``r`` (W, N) (S1: acceleration, yaw rate; S9: force,
     torque)."""
     gain, step = fleet[LAG_GAIN], fleet[RATE_STEP]
+    out = applied if actuated else act  # the normalised command that acts
     for w in range(action.shape[0]):
         for i in range(action.shape[1]):
             count = 0
@@ -540,11 +541,9 @@ def commands(fleet: np.ndarray, action: np.ndarray, actuated: bool, applied_befo
                             change = step
                         u = prev + change
                     applied[w, i, k] = u
-                if k == 0:
-                    a[w, i] = u * fleet[INPUT_MAX]
-                else:
-                    r[w, i] = u * fleet[INPUT_MAX + 1]
             clipped[w, i] = count
+            a[w, i] = out[w, i, 0] * fleet[INPUT_MAX]
+            r[w, i] = out[w, i, 1] * fleet[INPUT_MAX + 1]
 
 
 @njit
