@@ -12,9 +12,9 @@ end tangents; a NaN arc length gives NaN everywhere.
 
 A kernel is two flat arrays, ``path`` (float64: the :data:`HEADER` parameters ``fp``,
 then the tables) and ``path_index`` (int64: the kind, the tables' offsets and shapes,
-then the integer table; ``index`` in this module's functions): the compiled geometry is called with two arrays and scalars only,
-which keeps each call cheap (numba passes every array as a struct and counts its
-references). Kinds and their tables (``fp`` the parameters):
+then the integer table; ``index`` in this module's functions): the compiled geometry
+is called with two arrays and scalars only, which keeps each call cheap (numba passes
+every array as a struct). Kinds and their tables (``fp`` the parameters):
 
 - ``LINE``: fp = (x0, y0, heading, cos, sin).
 - ``CIRCLE``: fp = (cx, cy, radius, direction +-1, start angle, direction / radius).

@@ -178,7 +178,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "effort = -fleet[WEIGHTS + N_PENALTIES] * 0.5 * (a0 * a0 + a1 * a1)",
            "effort = -fleet[WEIGHTS + N_PENALTIES] * 0.5 * (a0 * a0 + a0 * a1)",
            "reward: the effort term with a0 a1 in place of a1^2"),
-    # ------------------------------------------------------------ the action path (S8c), reward table
+    # ------------------------------------------------------------ action path (S8c), reward table
     Mutant("actuator_lag_from_command", "coordpf_env/step_kernel.py",
            "u = prev + gain * (u - prev)", "u = u + gain * (u - prev)",
            "S8c lag: the step taken from the command instead of the previous applied value"),
