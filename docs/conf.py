@@ -34,9 +34,10 @@ source_suffix = {".md": "markdown"}
 root_doc = "index"
 exclude_patterns = [
     "_build",
-    # outputs of `python -m benchmarks.learners`: their tables are rendered from the
-    # learners.json beside them (the coordpf-table directive), not read as pages
+    # outputs of `python -m benchmarks.learners` and `coordpf bench`: their tables are
+    # rendered from the JSON beside them (the coordpf-table directive), not read as pages
     "learners*/*.md",
+    "results/*/*.md",
 ]
 
 # MyST: $...$ / $$...$$ maths (docs/maths.md), anchors for the in-page links (#s1-vehicle)

@@ -196,8 +196,8 @@ def suite(file: str, group: str = "suite", metrics: str = "") -> str:
     for label, per in agg.items():
         cells = []
         for m, _ in cols:
-            cells.append(f"{per[m]['mean']:.2f}" if m in ("success", "effort")
-                         else _ci(per[m]))
+            cells.append(f"{per[m]['mean']:.2f}" if m == "success"
+                         else _g(per[m]["mean"]) if m == "effort" else _ci(per[m]))
         rows.append((f"`{label}`", *cells))
     return _table(("policy", *(t for _, t in cols)), rows)
 
@@ -215,13 +215,13 @@ def improvement(file: str, group: str = "suite",
     return _table(("policy", *ms), rows)
 
 
-def conditions(file: str, metric: str = "formation_rms_last_half") -> str:
+def conditions(file: str, metric: str = "formation_rms_last_half", exclude: str = "") -> str:
     """A suite v2 results.json's per-condition table: mean [95% CI] of ``metric`` and
-    P(beats the reference on a case) on it."""
+    P(beats the reference on a case) on it (``exclude``: comma-separated policies left out)."""
     doc = _json(file)
     agg = doc["condition_aggregates"]
     poi = doc.get("condition_probability_of_improvement", {})
-    labels = list(next(iter(agg.values())))
+    labels = [x for x in next(iter(agg.values())) if x not in exclude.split(",")]
     rows = []
     for group, per in agg.items():
         cells = []
@@ -238,12 +238,12 @@ def command(file: str) -> str:
     the committed folder that holds the file)."""
     doc = _json(file)
     run = doc["run"]
-    argv = list(run["argv"])
+    argv = [a for a in run["argv"] if a != "bench"][:len(run["argv"])]
     if "--out" in argv:
         argv[argv.index("--out") + 1] = (DOCS / file).parent.relative_to(ROOT).as_posix()
     workers = "Ray" if run.get("ray") else f"{run['workers']} workers"
     return (f"`coordpf bench {' '.join(argv)}` ({doc['cases']} cases, {run['wall_s']:.0f} s "
-            f"wall with {workers} on the project's 2-core machine, coordpf "
+            f"wall with {workers} on the project's 2-core machine shared with other jobs, coordpf "
             f"{doc['software'].get('coordpf', '?')})")
 
 
@@ -404,7 +404,8 @@ def setup(app: Any) -> dict[str, Any]:
                        "file": directives.unchanged, "group": directives.unchanged,
                        "metric": directives.unchanged, "metrics": directives.unchanged,
                        "cls": directives.unchanged, "gamma": directives.unchanged,
-                       "sweep": directives.unchanged, "latency": directives.unchanged}
+                       "sweep": directives.unchanged, "latency": directives.unchanged,
+                       "exclude": directives.unchanged}
 
         def run(self) -> list[Any]:
             opts = {k: (True if v is None else v) for k, v in self.options.items()}
