@@ -50,10 +50,10 @@ def _first_line(obj: Any) -> str:
 def split_row(row: str, width: int | None = None) -> list[str]:
     """The cells of a Markdown table row; with ``width``, surplus cells (a bare ``|`` in
     the last column's text, e.g. ``|(surge, sway)|``) are joined back into the last one."""
-    cells = [c.strip() for c in row.strip().strip("|").split("|")]
-    if width is not None and len(cells) > width:
-        cells = [*cells[:width - 1], "|".join(cells[width - 1:])]
-    return cells
+    raw = row.strip().removeprefix("|").removesuffix("|").split("|")
+    if width is not None and len(raw) > width:
+        raw = [*raw[:width - 1], "|".join(raw[width - 1:])]
+    return [c.strip() for c in raw]
 
 
 def escape_cells(markdown: str) -> str:
@@ -364,13 +364,35 @@ def _list_table(rows: list[str], indent: str) -> list[str]:
     return [*out, ""]
 
 
+_MARKDOWN_HEADING = re.compile(r"^(\s*)#{1,6} (.+)$")
+_BULLET = re.compile(r"^(\s*)[-*] ")
+#: a paragraph that is rst structure already (a list, a field, a directive, a comment)
+_STRUCTURE = re.compile(r"^\s*([-*+] |\d+\. |:|\.\. )")
+
+
+def _indent(line: str) -> int:
+    return len(line) - len(line.lstrip())
+
+
+def _paragraph_start(out: list[str]) -> str:
+    """The first line of the paragraph that ends ``out``."""
+    k = len(out) - 1
+    while k > 0 and out[k - 1].strip():
+        k -= 1
+    return out[k] if out else ""
+
+
 def plain_docstring(lines: list[str]) -> list[str]:
     """Make a plain-text docstring rst-safe in place of editing it: Markdown pipe tables
-    become list tables and bare ``|`` are escaped."""
+    become list tables, ``## headings`` rubrics, an indented block after a paragraph a
+    literal block (formulas, commands, file trees), bullet lists get the blank lines rst
+    needs around them, and bare ``|`` and ``(*`` are escaped."""
     out: list[str] = []
+    bullet: int | None = None  # indent of the bullet list being continued
     i = 0
     while i < len(lines):
-        stripped = lines[i].lstrip()
+        line = lines[i]
+        stripped = line.lstrip()
         if stripped.startswith("|") and i + 1 < len(lines) and \
                 lines[i + 1].strip().startswith("|-"):
             j = i
@@ -378,10 +400,41 @@ def plain_docstring(lines: list[str]) -> list[str]:
                 j += 1
             if out and out[-1].strip():
                 out.append("")
-            out += _list_table(lines[i:j], lines[i][:len(lines[i]) - len(stripped)])
-            i = j
+            out += _list_table(lines[i:j], line[:_indent(line)])
+            bullet, i = None, j
             continue
-        out.append(_escape_bars(lines[i]))
+        if (m := _MARKDOWN_HEADING.match(line)):
+            out += ["", f"{m[1]}.. rubric:: {m[2].strip()}", ""]
+            bullet, i = None, i + 1
+            continue
+        if stripped and out and not out[-1].strip() and len(out) > 1:
+            start = _paragraph_start(out[:-1])
+            prev = out[-2]
+            if (_indent(line) > _indent(start) and not prev.rstrip().endswith("::")
+                    and not _STRUCTURE.match(start) and bullet is None):
+                if prev.rstrip().endswith(":"):
+                    out[-2] = prev.rstrip() + ":"
+                else:
+                    out[-1:] = ["", f"{start[:_indent(start)]}::", ""]
+                j = i
+                while j < len(lines) and (not lines[j].strip()
+                                          or _indent(lines[j]) > _indent(start)):
+                    j += 1
+                while j > i and not lines[j - 1].strip():
+                    j -= 1
+                out += lines[i:j]
+                i = j
+                continue
+        if (m := _BULLET.match(line)):
+            if out and out[-1].strip() and bullet is None:
+                out.append("")
+            bullet = len(m[1])
+        elif bullet is not None and stripped and _indent(line) <= bullet:
+            out.append("")
+            bullet = None
+        elif not stripped:
+            bullet = None if i + 1 < len(lines) and not _BULLET.match(lines[i + 1]) else bullet
+        out.append(_escape_bars(line).replace("(*", r"(\*"))
         i += 1
     return out
 
