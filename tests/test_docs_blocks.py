@@ -27,11 +27,16 @@ def _load_tool():
 db = _load_tool()
 BLOCKS = db.all_blocks()
 FAST = [b for b in BLOCKS if b.tier == "fast"]
+#: what each distinct script returned (the same command printed on two pages runs once)
+_RUNS: dict[tuple[str, str], object] = {}
 
 
 @pytest.mark.parametrize("block", FAST, ids=[b.id for b in FAST])
 def test_fast_block_runs(block):
-    res = db.run_block(block)
+    key = (block.language, block.script)
+    if key not in _RUNS:
+        _RUNS[key] = db.run_block(block)
+    res = _RUNS[key]
     assert res.returncode == 0, (f"{block.id} ({block.language}) failed:\n{block.script}\n"
                                  f"--- stdout\n{res.stdout[-4000:]}\n"
                                  f"--- stderr\n{res.stderr[-4000:]}")

@@ -126,7 +126,7 @@ def _fmt_value(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:g}"
     if isinstance(v, tuple):
-        return "(" + ", ".join(_fmt_value(x) for x in v) + ")"
+        return "(" + ", ".join(_fmt_value(x) for x in v) + ("," if len(v) == 1 else "") + ")"
     return str(v)
 
 
@@ -212,7 +212,8 @@ def improvement(file: str, group: str = "suite",
         rows.append((f"`{label}`", *(
             f"{per[group][m]['p']:.2f} [{per[group][m]['lo']:.2f}, {per[group][m]['hi']:.2f}]"
             for m in ms)))
-    return _table(("policy", *ms), rows)
+    titles = dict(SUITE_COLUMNS)
+    return _table(("policy", *(titles.get(m, m) for m in ms)), rows)
 
 
 def conditions(file: str, metric: str = "formation_rms_last_half", exclude: str = "") -> str:
