@@ -164,9 +164,11 @@ def test_docstring_sections_and_observation_table() -> None:
         assert f"## {section}" in doc
     for key in INFO_KEYS:  # the infos table, assembled from coordpf_env.infos
         assert f"| `{key}` |" in doc
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert info_table() in readme  # README's copy of the table is current
-    assert observation_table("paper") in readme  # and so is its observation table
+    # the site's environment page renders both tables from this code at build time
+    page = (Path(__file__).resolve().parents[1] / "docs" / "environment.md").read_text()
+    assert "```{coordpf-table} infos\n" in page
+    assert "```{coordpf-table} observation\n:scenario: paper\n" in page
+    assert info_table().splitlines()[0] == "| key | type | unit | meaning |"
     for i, name in enumerate(OBS_NAMES):
         assert f"| {i} | `{name}` |" in doc
     table = observation_table("circle", minimal_obs=True)
