@@ -57,9 +57,10 @@ def test_readme_test_command_is_what_ci_runs():
 
 
 def test_every_registered_id_is_documented():
+    from baselines import envs as upper
     from coordpf_env import registration as reg
 
-    ids = [reg.PETTINGZOO_ID, *reg.GYMNASIUM_ENVS]
+    ids = [reg.PETTINGZOO_ID, *reg.GYMNASIUM_ENVS, *upper.GYMNASIUM_ENVS]
     generated = tables.render("env-ids")
     for env_id in ids:
         assert f"`{env_id}`" in README

@@ -115,9 +115,15 @@ def env_ids() -> str:
     rows.append((f"`{reg.PETTINGZOO_ID}`", f"PettingZoo ({pz}; 1.27+)",
                  f"`{reg.PETTINGZOO_ENVS['parallel']}`",
                  _first_line(_load(reg.PETTINGZOO_ENVS["parallel"]))))
+    from baselines import envs as upper
+
     for env_id, (entry, vector) in reg.GYMNASIUM_ENVS.items():
         rows.append((f"`{env_id}`", "Gymnasium (`make`, `make_vec`)", f"`{entry}`",
                      _first_line(_load(entry))))
+        del vector
+    for env_id, (entry, vector) in upper.GYMNASIUM_ENVS.items():
+        rows.append((f"`{env_id}`", "Gymnasium (`make`, `make_vec`; `import baselines`)",
+                     f"`{entry}`", _first_line(_load(entry))))
         del vector
     return _table(("id", "registry", "entry point", "what"), rows)
 
