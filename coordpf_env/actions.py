@@ -89,9 +89,12 @@ def check_finite_rows(actions: np.ndarray, who: Callable[[tuple[int, ...]], str]
 
     ``who(index)`` names the row at ``index`` (e.g. its sub-env and vehicle).
     """
-    finite = np.isfinite(actions).all(axis=-1)
+    finite = np.isfinite(actions)
+    if finite.all():  # the common case, without a reduction along the short last axis
+        return
+    rows = finite.all(axis=-1)
     if live is not None:
-        finite |= ~live
-    if not finite.all():
-        index = tuple(int(v[0]) for v in np.nonzero(~finite))
+        rows |= ~live
+    if not rows.all():
+        index = tuple(int(v[0]) for v in np.nonzero(~rows))
         check_action(actions[index], who(index))

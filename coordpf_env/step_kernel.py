@@ -128,6 +128,15 @@ _model_rates = compiled(VE.model_rates)
 
 # ---------------------------------------------------------------------------- dynamics
 @njit
+def water(fleet: np.ndarray, speed: float, direction: float, x: float, y: float
+          ) -> tuple[float, float]:
+    """S8a: the water velocity at (x, y) (``conditions.field_velocity`` of the fleet's field);
+    (speed, direction) the world's uniform drift. Called where a current is on, so the
+    stage functions stay small."""
+    return _water(int(fleet[CURRENT]), x, y, speed, direction, fleet, CURRENT_PARAMS)
+
+
+@njit
 def sigma_rate(path: np.ndarray, path_index: np.ndarray, k1: float, d: float, x: float,
                y: float, c: float, s: float, v: float, sigma: float) -> float:
     """S2 target law on the baseline parameter: sigma' = (k1 s_e + v cos psi_e) / (1 - d kappa),
@@ -147,9 +156,8 @@ def kinematic_rates(path: np.ndarray, path_index: np.ndarray, fleet: np.ndarray,
     """S1 (+ S8a) and the S2 target law: (x', y', psi', v', sigma'); (mx, my, mc, ms, mv)
     the held measurement errors (S8b), (ws, wd) the world's drift (S8a)."""
     dx, dy = v * cpsi, v * spsi
-    kind = int(fleet[CURRENT])
-    if kind != 0:
-        wx, wy = _water(kind, x, y, ws, wd, fleet, CURRENT_PARAMS)
+    if fleet[CURRENT] != 0.0:
+        wx, wy = water(fleet, ws, wd, x, y)
         dx, dy = dx + wx, dy + wy
     dv = a
     if (v <= 0.0 and a < 0.0) or (v >= fleet[V_MAX] and a > 0.0):  # cut at a bound it pushes
@@ -189,9 +197,8 @@ def dynamic_rates(path: np.ndarray, path_index: np.ndarray, fleet: np.ndarray, s
     on the water-relative velocity), the model's rates, the S2 target law on the
     flow-frame errors (measured under S8b)."""
     vx, vy, cw, sw, v_t = flow(swaying, math.cos(psi), math.sin(psi), u, sway)
-    kind = int(fleet[CURRENT])
-    if kind != 0:
-        wx, wy = _water(kind, x, y, ws, wd, fleet, CURRENT_PARAMS)
+    if fleet[CURRENT] != 0.0:
+        wx, wy = water(fleet, ws, wd, x, y)
         vx, vy = vx + wx, vy + wy
     du, dsway, dr = _model_rates(int(fleet[MODEL]), u, sway, r, force, torque, fleet,
                                  VEHICLE_PARAMS)
