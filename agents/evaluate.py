@@ -80,6 +80,9 @@ def evaluate(policy: Policy, scenario: str | Scenario, episodes: int = 1, seed: 
     sc = get_scenario(scenario)
     minimal = bool(getattr(policy, "minimal_obs", False)) if minimal_obs is None else minimal_obs
     env = CoordPFParallelEnv(sc, minimal_obs=minimal)
+    attach = getattr(policy, "attach", None)
+    if callable(attach):  # a policy that reads the simulator state too (baselines.mpc)
+        attach(env.task.core, lambda: env.sim_state)
     results = []
     for e in range(episodes):
         out = rollout(env, policy, seed=seed + e)
@@ -117,8 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "anything; a legacy SB3 folder (*.zip, *.pkl) needs --trust, "
                              "because loading it runs code stored in its files.")
     p.add_argument("--policy", required=True,
-                   help="lyapunov[:gain=value,...], ilos[:gain=value,...], zero, random[:seed=N], "
-                        "ppo (the shipped "
+                   help="lyapunov[:gain=value,...], ilos[:gain=value,...], lyapunov@TUNED.json, "
+                        "mpc[:current=blind,...], zero, random[:seed=N], ppo (the shipped "
                         "policy), or a run folder / one of its states")
     p.add_argument("--scenario", default="paper", choices=sorted(SCENARIOS),
                    help="preset (default paper)")

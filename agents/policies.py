@@ -11,6 +11,13 @@ here, so they accept the same names:
   (:mod:`baselines.ilos`; recurrent: its integrators are the policy state), with the
   scenario's control period and limits; ``"ilos:delta=5,sigma=0.3"`` overrides
   :class:`~baselines.ilos.ILOSGains`.
+- ``"lyapunov@FILE"``, ``"ilos@FILE"``: the gains of a tuned spec file written by
+  ``coordpf tune`` (:mod:`baselines.tuned`); ``"lyapunov@DIR"`` takes the scenario's own
+  file of a directory of them, ``"lyapunov@tuned"`` the shipped ones.
+- ``"mpc"``: nonlinear model predictive control (:mod:`baselines.mpc`, the ``[mpc]``
+  extra), ``"mpc:current=blind,horizon=3"`` overrides its
+  :class:`~baselines.mpc.MPCSettings`; it reads the simulator state beside the
+  observation (``attach``), which ``coordpf eval`` and ``coordpf bench`` provide.
 - ``"zero"``: zero commands; ``"random"`` (``"random:seed=3"``): uniform actions.
 - ``"ppo"``: the shipped policy :data:`PRETRAINED` (v0); the shipped v1 policies of
   :data:`SHIPPED` by name (``"residual_ppo_v1"``: residual PPO on the reference law,
@@ -78,7 +85,7 @@ SHIPPED: dict[str, FsPath] = {
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"
 LEGACY_BEST_FILE = "best_model.zip"
-NAMED = ("lyapunov", "ilos", "zero", "random", "ppo")
+NAMED = ("lyapunov", "ilos", "mpc", "zero", "random", "ppo")
 TRUST_HINT = ("loading it unpickles objects stored in its files, which can run arbitrary code: "
               "pass --trust only for files you made or trust, or convert them once with "
               "'python -m agents.convert_legacy SRC DST --trust'")
@@ -91,7 +98,7 @@ def resolve_spec(spec: str) -> str:
 
 def needs_rl(spec: str) -> bool:
     """Whether a spec names a trained policy (needing the ``[rl]`` extra to load)."""
-    return spec in SHIPPED or spec.partition(":")[0] not in NAMED
+    return spec in SHIPPED or spec.partition(":")[0].partition("@")[0] not in NAMED
 
 
 def vecnormalize_file(model_path: FsPath) -> FsPath:
@@ -353,6 +360,23 @@ def _gains(spec: str, cls: type[_G], params: dict[str, str]) -> _G:
         raise ValueError(f"policy spec {spec!r}: {err}") from None
 
 
+def _load_tuned(policy: str, path: str, scenario: Scenario) -> Policy:
+    """``POLICY@PATH``: the tuned spec file for ``scenario`` (:mod:`baselines.tuned`), checked
+    and loaded as the inline spec of its gains."""
+    from baselines.ilos import ILOSGains
+    from baselines.lyapunov import LyapunovGains
+    from baselines.tuned import gains_of, inline_spec, read_spec, spec_file
+
+    file = spec_file(policy, path, scenario.name)
+    doc = read_spec(file, policy)
+    cls = LyapunovGains if policy == "lyapunov" else ILOSGains
+    gains = gains_of(doc, tuple(f.name for f in dataclasses.fields(cls)), str(file))
+    try:
+        return load_policy(inline_spec(policy, gains), scenario)
+    except ValueError as err:
+        raise ValueError(f"tuned spec {str(file)!r}: {err}") from None
+
+
 def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = False) -> Policy:
     """The policy named by ``spec`` for ``scenario`` (see the module docstring).
 
@@ -368,6 +392,11 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
     if not isinstance(spec, str) or not spec:
         raise fail("policy spec", spec, "must be a non-empty string")
     sc = get_scenario(scenario)
+    from baselines.tuned import split_spec
+
+    tuned = split_spec(spec)
+    if tuned is not None:
+        return _load_tuned(*tuned, sc)
     name, _, params_text = spec.partition(":")
     if name in NAMED and name != "ppo":
         params = _parse_params(params_text, spec)
@@ -387,6 +416,10 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
             from baselines.ilos import ILOSGains, ilos_policy
 
             return ilos_policy(sc, _gains(spec, ILOSGains, params))
+        if name == "mpc":
+            from baselines.mpc import mpc_policy
+
+            return mpc_policy(sc, params, spec)
         if name == "zero":
             if params:
                 raise ValueError(f"policy spec {spec!r}: 'zero' takes no parameters")
@@ -400,8 +433,8 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
     path = FsPath(resolve_spec(spec))
     if not path.exists():
         raise ValueError(f"policy {spec!r}: no such file or directory (a policy is one of "
-                         f"{sorted(set(NAMED) | set(SHIPPED))}, optionally 'lyapunov:gamma=0.1' "
-                         "or 'ilos:delta=5', or a training run folder)")
+                         f"{sorted(set(NAMED) | set(SHIPPED))}, optionally 'lyapunov:gamma=0.1', "
+                         "'ilos:delta=5' or 'lyapunov@tuned', or a training run folder)")
     # --- a coordpf train rllib run folder (its marker file): agents.rllib_policy
     from agents.rllib_policy import is_rllib_run, load_rllib
 

@@ -242,7 +242,8 @@ class Case:
     Attributes:
         scenario_name: the suite scenario it belongs to (table row group).
         index: case number within the scenario.
-        seed: seed of the episode's ``np.random.Generator`` (>= EVAL_SEED_MIN).
+        seed: seed of the episode's ``np.random.Generator`` (>= EVAL_SEED_MIN for an
+            evaluation case, below it for a tuning case, :func:`training_case`).
         scenario: the scenario run; it differs from the suite scenario only in
             ``start`` (a jittered FixedStart), so all cases of a scenario share the
             dynamics and can be simulated as one batch.
@@ -393,6 +394,32 @@ def build_suite(name: str = "full", master_seed: int = MASTER_SEED,
     return Suite(name, version, master_seed, MappingProxyType(used), cases)
 
 
+#: The master seed of the tuning cases (:func:`training_case`).
+TUNING_SEED = 20_251_021
+
+
+def training_case(scenario_name: str, scenario: Scenario, index: int,
+                  master_seed: int = TUNING_SEED) -> Case:
+    """Training case ``index`` of a scenario, for tuning gains (``coordpf tune``).
+
+    Built by the rule of :func:`make_case` (a conditioned scenario takes its base's
+    seeds; a FixedStart is jittered from case 1 on), but its seed is a training seed,
+    below :data:`EVAL_SEED_MIN`, so no tuning episode starts from a benchmark case's
+    draw: ``SeedSequence(master, spawn_key=(crc32(base), index))`` reduced modulo
+    ``EVAL_SEED_MIN``.
+    """
+    _check_int("master_seed", master_seed)
+    _check_int("index", index)
+    ss = np.random.SeedSequence(master_seed,
+                                spawn_key=(zlib.crc32(split_name(scenario_name)[0].encode()),
+                                           index))
+    seed = check_training_seed(int(ss.generate_state(1, np.uint64)[0]) % EVAL_SEED_MIN)
+    run = scenario
+    if isinstance(scenario.start, FixedStart) and index > 0:
+        run = dataclasses.replace(scenario, start=_jittered_start(scenario.start, seed))
+    return Case(scenario_name, index, seed, run)
+
+
 def horizon_of(case: Case) -> float:
     """The case's horizon [s] (the censoring value of an infinite convergence time)."""
     return float(case.scenario.horizon)
@@ -403,9 +430,9 @@ __all__ = [
     "EVAL_SEED_MIN", "VERSION_DYNAMICS",
     "FIXED_JITTER", "HARD_SCENARIOS", "MASTER_SEED", "MINI_CASES", "MINI_CASES_V2",
     "NO_CONDITION", "SUITES", "SUITE_SCENARIOS", "SUITE_VERSION", "SUITE_VERSIONS", "Suite",
-    "TRAINING_CONFIG", "TRAINING_CURRICULUM", "TRAINING_PRESETS", "VERSION_MINI",
+    "TRAINING_CONFIG", "TRAINING_CURRICULUM", "TRAINING_PRESETS", "TUNING_SEED", "VERSION_MINI",
     "VERSION_SCENARIOS", "build_suite", "case_seed", "check_training_seed", "conditioned",
-    "has_condition_axis", "horizon_of", "make_case", "split_name",
+    "has_condition_axis", "horizon_of", "make_case", "split_name", "training_case",
 ]
 
 

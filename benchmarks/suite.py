@@ -200,8 +200,27 @@ def run_batch(scenario: Scenario, cases: Sequence[Case], policy: Policy,
     policy, case.seed)`` gives.
     """
     task = FleetTask(scenario, len(cases), minimal_obs)
-    return run_episodes(task, policy, _initial_state(task, cases),
+    initial = _initial_state(task, cases)
+    return run_episodes(task, policy, initial, on_step=attach_state(policy, task, initial),
                         who=f"the policy on {scenario.name}")
+
+
+def attach_state(policy: Policy, task: FleetTask, initial: FleetState
+                 ) -> Callable[[Any], None] | None:
+    """For a policy that reads the simulator state beside the observation (it has
+    ``attach(core, state)``, e.g. :class:`baselines.mpc.MPCController`): attach it to the
+    task's worlds from ``initial`` on, and return the episode loop's ``on_step`` that keeps
+    it current; None for every other policy."""
+    attach = getattr(policy, "attach", None)
+    if not callable(attach):
+        return None
+    current = [initial]
+    attach(task.core, lambda: current[0])
+
+    def follow(res: Any) -> None:
+        current[0] = res.state
+
+    return follow
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The ``coordpf`` command: ``demo``, ``train``, ``eval`` and ``bench`` subcommands.
+"""The ``coordpf`` command: ``demo``, ``train``, ``eval``, ``bench`` and ``tune`` subcommands.
 
 Each subcommand lives in the layer it belongs to and is imported only when called, so
 the env itself needs neither matplotlib nor torch.
@@ -16,6 +16,7 @@ COMMANDS = {
     "train": ("agents.train", "train PPO: SB3 ([rl] extra) or RLlib ([ray] extra)"),
     "eval": ("agents.evaluate", "evaluate a policy with the S7 metrics"),
     "bench": ("benchmarks.suite", "the formation-error benchmark suite"),
+    "tune": ("baselines.tuning", "tune a classical policy's gains per scenario (Optuna, Ray Tune)"),
 }
 
 
