@@ -25,12 +25,16 @@ held), multiple shooting over ``horizon / period`` intervals, solved by SQP (exa
 Hessian, CasADi's ``sqpmethod`` with its active-set QP solver ``qrqp``).
 
 Objective per node: w_formation e_f^2 + w_cross y_e^2 + w_along s_e^2 +
-w_heading (1 - cos psi_e) + w_coordination delta_s^2 + w_speed (v - v_ref)^2 +
+w_heading (1 - cos psi_e) + w_coordination delta_s^2 + w_speed (s_dot - v_ref)^2 +
 w_effort |u / u_max|^2, with e_f^2 = (s_e - delta_s)^2 + y_e^2 for a follower (the
 vehicle's offset from its slot, delta_s ahead of its target on its own path; S7's
 formation error to first order in the curvature) and y_e^2 for the leader (its distance
-to the path), v_ref = v_1^d(t) for the leader and (1 - d kappa(slot)) v_1^d for a
-follower; the last node's error terms are weighted ``terminal`` times. Constraints: the
+to the path), s_dot the target's speed (S2), v_ref = v_1^d(t) for the leader (so its
+target moves as the followers predict) and (1 - d kappa(slot)) v_1^d for a follower
+(delta_s' = 0). The S2/S4 terms are light: in a current the vehicle sits s_e = w_t / k1
+ahead of its target at steady state (the target law is water-relative), so a follower
+at its slot has delta_s = s_e != 0, and heavy S2/S4 terms would hold it off its slot.
+The last node's error terms are weighted ``terminal`` times. Constraints: the
 actuator bounds (S1: |a| <= a_max, |r| <= r_max and 0 <= v <= v_max; S9: |F| <= F_max,
 |N| <= N_max), and the dynamics. Warm start: the previous plan shifted by one period
 (primal and dual).
@@ -90,9 +94,9 @@ class MPCSettings:
     current: str = field(default="oracle", metadata=spec(Choice(CURRENT_MODES)))
     w_formation: float = field(default=1.0, metadata=spec(_W))
     w_cross: float = field(default=0.5, metadata=spec(_W))
-    w_along: float = field(default=0.1, metadata=spec(_W))
-    w_heading: float = field(default=0.2, metadata=spec(_W))
-    w_coordination: float = field(default=0.5, metadata=spec(_W))
+    w_along: float = field(default=0.02, metadata=spec(_W))
+    w_heading: float = field(default=0.1, metadata=spec(_W))
+    w_coordination: float = field(default=0.02, metadata=spec(_W))
     w_speed: float = field(default=0.5, metadata=spec(_W))
     w_effort: float = field(default=0.05, metadata=spec(_W))
     terminal: float = field(default=5.0, metadata=spec(_W))
@@ -162,19 +166,29 @@ class VehicleProblem:
         self._build_nlp(ca)
 
     # ------------------------------------------------------------------ model
+    def flow(self, ca: Any, x: Any) -> tuple[Any, Any]:
+        """(course error, speed) of the S2 errors: psi_e and v, or for the AUV the flow
+        frame's psi_e + beta and v_t = |(u, sway)| (S9)."""
+        ix = self.ix
+        psi_e, v = x[ix["psi_e"]], x[ix["v"]]
+        if not isinstance(self.model, AUV3DOF):
+            return psi_e, v
+        sway = x[ix["sway"]]
+        return psi_e + ca.atan2(sway, v), ca.sqrt(v * v + sway * sway + 1e-12)
+
+    def target_speed(self, ca: Any, x: Any) -> Any:
+        """The target's speed s_dot = k1 s_e + v_t cos(course error) (S2) at state x."""
+        course, v_t = self.flow(ca, x)
+        return target_speed(x[self.ix["s_e"]], v_t, ca.cos(course), self.scenario.k1)
+
     def rates(self, ca: Any, x: Any, u: Any, geo: Any) -> Any:
         """dx/dt of the prediction model (module docstring): S2 + the S9 model's rates, with
         ``geo`` = (kappa, w_t, w_n, c) of the interval."""
         ix, sc, m = self.ix, self.scenario, self.model
         s_e, y_e, psi_e, v = x[ix["s_e"]], x[ix["y_e"]], x[ix["psi_e"]], x[ix["v"]]
         kappa, w_t, w_n, c = geo[0], geo[1], geo[2], geo[3]
-        if isinstance(m, AUV3DOF):  # S9 flow frame: course and total speed
-            sway, r = x[ix["sway"]], x[ix["r"]]
-            course = psi_e + ca.atan2(sway, v)
-            v_t = ca.sqrt(v * v + sway * sway + 1e-12)
-        else:
-            course, v_t = psi_e, v
-            r = x[ix["r"]] if "r" in ix else u[1]
+        course, v_t = self.flow(ca, x)
+        r = x[ix["r"]] if "r" in ix else u[1]
         s_dot = target_speed(s_e, v_t, ca.cos(course), sc.k1)
         se_dot, ye_dot, _ = error_rates(s_e, y_e, course, v_t, 0.0, kappa, s_dot)
         _, _, psi_dot = error_rates(s_e, y_e, psi_e, v, r, kappa, s_dot)  # r - kappa s_dot
@@ -208,12 +222,13 @@ class VehicleProblem:
         for k in range(m):
             cons.append(X[:, k + 1] - self.step(X[:, k], U[:, k], geo[:, k]))
             xn = X[:, k + 1]
-            s_e, y_e, psi_e, v, ds = (xn[ix["s_e"]], xn[ix["y_e"]], xn[ix["psi_e"]],
-                                      xn[ix["v"]], xn[ix["delta_s"]])
+            s_e, y_e, psi_e, ds = (xn[ix["s_e"]], xn[ix["y_e"]], xn[ix["psi_e"]],
+                                   xn[ix["delta_s"]])
+            s_dot = self.target_speed(ca, xn)
             e_f = fol * ((s_e - ds) ** 2 + y_e**2) + (1 - fol) * y_e**2
             err = (s.w_formation * e_f + s.w_cross * y_e**2 + s.w_along * s_e**2
                    + s.w_heading * (1 - ca.cos(psi_e)) + s.w_coordination * fol * ds**2
-                   + s.w_speed * (v - vref[k]) ** 2)
+                   + s.w_speed * (s_dot - vref[k]) ** 2)
             cost += (s.terminal if k == m - 1 else 1.0) * err
             cost += s.w_effort * ((U[0, k] / umax[0]) ** 2 + (U[1, k] / umax[1]) ** 2)
         w = ca.vertcat(ca.vec(X), ca.vec(U))
@@ -276,12 +291,14 @@ class SolveStats:
 
     times: list[float] = field(default_factory=list)
     failed: int = 0
+    #: the largest |command / bound| of any plan (<= 1: the solver kept the bounds)
+    max_ratio: float = 0.0
 
     def summary(self) -> dict[str, float]:
         t = np.asarray(self.times) if self.times else np.zeros(1)
         return {"solves": len(self.times), "failed": self.failed,
                 "median_s": float(np.median(t)), "p99_s": float(np.percentile(t, 99)),
-                "max_s": float(np.max(t))}
+                "max_s": float(np.max(t)), "max_ratio": self.max_ratio}
 
 
 class MPCController:
@@ -458,6 +475,8 @@ class MPCController:
             ok = False
             w, lx, lg = w0, np.zeros_like(w0), np.zeros(pb.n_g)
         self.stats.failed += 0 if ok else 1
+        self.stats.max_ratio = max(self.stats.max_ratio,
+                                   float(np.max(np.abs(w[pb.u_index] / np.asarray(pb.u_max)))))
         u0 = w[pb.u_index[0]]
         action = np.clip(u0 / np.asarray(pb.u_max), -1.0, 1.0).astype(np.float32)
         return Plan(w, lx, lg, action, 0)
