@@ -37,7 +37,8 @@ at its slot has delta_s = s_e != 0, and heavy S2/S4 terms would hold it off its 
 The last node's error terms are weighted ``terminal`` times. Constraints: the
 actuator bounds (S1: |a| <= a_max, |r| <= r_max and 0 <= v <= v_max; S9: |F| <= F_max,
 |N| <= N_max), and the dynamics. Warm start: the previous plan shifted by one period
-(primal and dual).
+(primal and dual); where the SQP fails (large errors make the problem strongly
+non-convex), IPOPT solves the same problem from the same guess.
 
 What the controller reads: the observation (the errors, as every policy sees them,
 measured under S8b, with the follower's delta_s from its received sigma_1 under S8d) and,
@@ -233,14 +234,19 @@ class VehicleProblem:
             cost += s.w_effort * ((U[0, k] / umax[0]) ** 2 + (U[1, k] / umax[1]) ** 2)
         w = ca.vertcat(ca.vec(X), ca.vec(U))
         nlp = {"x": w, "p": params, "f": cost, "g": ca.vertcat(*cons)}
-        # SQP (exact Hessian) with CasADi's active-set QP solver: warm-started, a few
-        # iterations per control period (IPOPT finds the same plans about 8x slower here)
+        # SQP (exact Hessian, regularised to convex QPs) with CasADi's active-set QP solver:
+        # warm-started, a few iterations per control period; IPOPT (interior point, about
+        # 8x slower here) takes over from the same guess where the SQP fails
         opts = {"qpsol": "qrqp", "max_iter": s.max_iter, "tol_pr": 1e-6, "tol_du": 1e-4,
-                "print_header": False, "print_iteration": False, "print_time": False,
-                "print_status": False, "error_on_fail": False,
+                "convexify_strategy": "regularize", "print_header": False,
+                "print_iteration": False, "print_time": False, "print_status": False,
+                "error_on_fail": False,
                 "qpsol_options": {"print_iter": False, "print_header": False,
                                   "error_on_fail": False}}
         self.solver = ca.nlpsol("mpc", "sqpmethod", nlp, opts)
+        self.fallback = ca.nlpsol("mpc_ipopt", "ipopt", nlp, {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": 200, "ipopt.tol": 1e-6, "error_on_fail": False})
         n_w = nx * (m + 1) + 2 * m
         lbw, ubw = np.full(n_w, -np.inf), np.full(n_w, np.inf)
         xs = np.arange(nx * (m + 1)).reshape(m + 1, nx)  # column-major vec of X: node-major
@@ -255,16 +261,22 @@ class VehicleProblem:
         self.x_index, self.u_index = xs, us
 
     def solve(self, params: np.ndarray, guess: np.ndarray, lam_x: np.ndarray | None,
-              lam_g: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """One NLP solve: (w, lam_x, lam_g, converged)."""
+              lam_g: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """One NLP solve: (w, lam_x, lam_g, status) with status 0: the SQP converged,
+        1: IPOPT did after the SQP failed, 2: neither (w is IPOPT's last iterate)."""
         kw: dict[str, Any] = {"x0": guess, "p": params, "lbx": self.lbw, "ubx": self.ubw,
                               "lbg": 0.0, "ubg": 0.0}
         if lam_x is not None and lam_g is not None:
             kw["lam_x0"], kw["lam_g0"] = lam_x, lam_g
+        status = 0
         sol = self.solver(**kw)
-        ok = bool(self.solver.stats()["success"])
+        if not self.solver.stats()["success"]:
+            kw.pop("lam_x0", None)
+            kw.pop("lam_g0", None)
+            sol = self.fallback(**kw)
+            status = 1 if self.fallback.stats()["success"] else 2
         return (np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_x"]).ravel(),
-                np.asarray(sol["lam_g"]).ravel(), ok)
+                np.asarray(sol["lam_g"]).ravel(), status)
 
 
 @dataclass
@@ -290,13 +302,15 @@ class SolveStats:
     """Per-solve wall times [s] and how many solves did not converge."""
 
     times: list[float] = field(default_factory=list)
+    #: solves IPOPT finished after the SQP failed, and solves neither finished
+    fallback: int = 0
     failed: int = 0
     #: the largest |command / bound| of any plan (<= 1: the solver kept the bounds)
     max_ratio: float = 0.0
 
     def summary(self) -> dict[str, float]:
         t = np.asarray(self.times) if self.times else np.zeros(1)
-        return {"solves": len(self.times), "failed": self.failed,
+        return {"solves": len(self.times), "fallback": self.fallback, "failed": self.failed,
                 "median_s": float(np.median(t)), "p99_s": float(np.percentile(t, 99)),
                 "max_s": float(np.max(t)), "max_ratio": self.max_ratio}
 
@@ -469,12 +483,13 @@ class MPCController:
         pb = self.problem
         w0, lam_x, lam_g = guess
         t0 = time.perf_counter()
-        w, lx, lg, ok = pb.solve(params, w0, lam_x, lam_g)
+        w, lx, lg, status = pb.solve(params, w0, lam_x, lam_g)
         self.stats.times.append(time.perf_counter() - t0)
         if not np.all(np.isfinite(w)):
-            ok = False
+            status = 2
             w, lx, lg = w0, np.zeros_like(w0), np.zeros(pb.n_g)
-        self.stats.failed += 0 if ok else 1
+        self.stats.fallback += status == 1
+        self.stats.failed += status == 2
         self.stats.max_ratio = max(self.stats.max_ratio,
                                    float(np.max(np.abs(w[pb.u_index] / np.asarray(pb.u_max)))))
         u0 = w[pb.u_index[0]]

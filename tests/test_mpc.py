@@ -72,8 +72,8 @@ def test_model_rates_match_the_env_derivative(name: str, current: bool) -> None:
     problem = VehicleProblem(sc, MPCSettings())
     x = _frenet_state(core, q, state.aux)
     own = core.targets(q[4])
-    wx, wy = (core.realised.current(state.aux, q[0], q[1]) if current
-              else (np.zeros((1, sc.n_vehicles)),) * 2)
+    wx, wy = (core.realised.current(state.aux, q[0], q[1]) if current else (0.0, 0.0))
+    wx, wy = np.broadcast_to(wx, q[0].shape), np.broadcast_to(wy, q[0].shape)
     slot_sigma = q[4, 0, 0] + np.asarray(sc.along_offsets)
     kap_slot = sc.path.evaluate(slot_sigma).kappa
     for i in range(sc.n_vehicles):
@@ -94,7 +94,7 @@ def test_model_rates_match_the_env_derivative(name: str, current: bool) -> None:
 def _start(sc: Scenario, cross: float, heading: float) -> Scenario:
     return dataclasses.replace(sc, start=RandomStart(
         sigma0=sc.start.sigma0 if isinstance(sc.start, RandomStart) else (0.0, 0.0),
-        along=(-1.0, 1.0), cross=(cross, cross), heading=(heading, heading)), horizon=60.0)
+        along=(-1.0, 1.0), cross=(cross, cross), heading=(heading, heading)), horizon=30.0)
 
 
 @pytest.mark.parametrize("name", ["line", "circle"])

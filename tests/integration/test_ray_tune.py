@@ -1,0 +1,19 @@
+"""coordpf tune --ray: Ray Tune's Optuna search gives the local search's trials on one node."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("ray.tune", reason="ray[tune] (the [ray] extra) is not installed")
+pytest.importorskip("optuna", reason="the [tune] extra (optuna) is not installed")
+
+from baselines.tuning import Objective, search_local, search_ray  # noqa: E402
+
+
+def test_ray_tune_reproduces_the_local_search_on_one_node() -> None:
+    obj = Objective("ilos", "pair_line", 1)
+    local = search_local(obj, 4, seed=11)
+    remote = search_ray(obj, 4, seed=11, workers=1)
+    assert [g for g, _ in remote] == [g for g, _ in local]
+    assert [v for _, v in remote] == [v for _, v in local]
+    assert local[0][0] == {"delta": 2.0, "sigma": 0.5, "k_psi": 1.0, "k4": 1.0}  # the defaults
