@@ -5,7 +5,9 @@
 
 Every method is a glob of training run folders (one per seed; ``best/`` is used, as
 ``coordpf bench`` does); the baselines are ``lyapunov`` (the paper's law; backstepping
-on a dynamic fleet) and ``ilos`` (current-compensating; kinematic fleets only). Each
+on a dynamic fleet) and ``ilos`` (current-compensating; kinematic fleets only);
+``--baseline SPEC`` adds any other policy spec (a tuned spec ``lyapunov@tuned``, the
+``mpc`` oracle), compared with the baselines like a method. Each
 policy runs the same held-out cases (:func:`benchmarks.cases.make_case`: the suite's
 seeds and FixedStart jitter, so a suite scenario gets exactly the suite's cases, and a
 preset outside suite v1 — the S8 condition presets, the S9 vehicle presets — gets its
@@ -89,10 +91,12 @@ def parse_method(text: str) -> tuple[str, list[str]]:
 
 def evaluate(methods: dict[str, list[str]], scenarios: Sequence[str], cases: int,
              workers: int, entries: Mapping[str, Scenario] | None = None,
-             ) -> dict[str, dict[str, np.ndarray]]:
+             extra: Sequence[str] = ()) -> dict[str, dict[str, np.ndarray]]:
     """Per policy label and metric: scores (runs, tasks), tasks = scenarios x cases.
 
-    A baseline that refuses a scenario (ilos on a dynamic fleet) scores NaN there.
+    ``extra``: more policy specs (``lyapunov@tuned``, ``mpc``), each one run labelled by
+    its spec and compared with the baselines like a method. A baseline that refuses a
+    scenario (ilos on a dynamic fleet) scores NaN there.
     """
     from agents.policies import load_policy
 
@@ -108,8 +112,10 @@ def evaluate(methods: dict[str, list[str]], scenarios: Sequence[str], cases: int
             jobs.append(Job(base, 0, base, sc, cs))
         for label, runs in methods.items():
             jobs.extend(Job(label, k, run, sc, cs) for k, run in enumerate(runs))
+        jobs.extend(Job(spec, 0, spec, sc, cs) for spec in extra)
     for label, runs in methods.items():
         labels[label] = len(runs)
+    labels.update({spec: 1 for spec in extra})
     labels.update({b: 1 for b in BASELINES})
     results = run_jobs(jobs, workers)
     tasks = [(s, i) for s in scenarios for i in range(cases)]
@@ -277,6 +283,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--entry", action="append", default=[], metavar="NAME=FILE",
                    help="a scenario NAME for --scenarios from a JSON curriculum entry "
                         "({\"scenario\": preset, \"overrides\": {...}}; repeatable)")
+    p.add_argument("--baseline", action="append", default=[], metavar="SPEC",
+                   help="another policy spec compared like a method, e.g. lyapunov@tuned or "
+                        "mpc (repeatable)")
     p.add_argument("--cases", type=int, default=CASES_PER_SCENARIO)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--n-boot", type=int, default=stats.N_BOOT)
@@ -288,6 +297,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenarios = [s for s in a.scenarios.split(",") if s]
         for s in scenarios:
             scenario_of(s, entries)
+        from agents.policies import load_policy
+
+        for spec in a.baseline:  # a bad spec is reported before any work
+            load_policy(spec, scenario_of(scenarios[0], entries))
         if a.cases < 1:
             raise ValueError(f"--cases must be >= 1, got {a.cases}")
     except ValueError as err:
@@ -295,7 +308,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    scores = evaluate(methods, scenarios, a.cases, a.workers, entries)
+    scores = evaluate(methods, scenarios, a.cases, a.workers, entries, a.baseline)
     doc = summarise(scores, scenarios, a.cases, a.n_boot)
     write_cases(scores, methods, scenarios, a.cases, out / "cases.csv")
     (out / "learners.json").write_text(json.dumps(
