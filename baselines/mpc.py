@@ -139,12 +139,10 @@ class VehicleProblem:
         if isinstance(model, Kinematic):
             self.names = ("s_e", "y_e", "psi_e", "v", "p", "delta_s")
             self.u_max = (lim.a_max, lim.r_max)
-            speed = lim.v_max
         else:
             extra = ("r", "sway") if isinstance(model, AUV3DOF) else ("r",)
             self.names = ("s_e", "y_e", "psi_e", "v", *extra, "p", "delta_s")
             self.u_max = model.input_bounds()
-            speed = model.motion_bounds(lim.v_max).speed
         self.nx = len(self.names)
         self.ix = {n: k for k, n in enumerate(self.names)}
         self.rk_steps = max(1, math.ceil(self.period / RK4_STEP_MAX - 1e-9))
@@ -302,6 +300,8 @@ class SolveStats:
     """Per-solve wall times [s] and how many solves did not converge."""
 
     times: list[float] = field(default_factory=list)
+    #: per control period of one world: the wall time of all its vehicles' solves [s]
+    period_times: list[float] = field(default_factory=list)
     #: solves IPOPT finished after the SQP failed, and solves neither finished
     fallback: int = 0
     failed: int = 0
@@ -310,9 +310,11 @@ class SolveStats:
 
     def summary(self) -> dict[str, float]:
         t = np.asarray(self.times) if self.times else np.zeros(1)
+        per = np.asarray(self.period_times) if self.period_times else np.zeros(1)
         return {"solves": len(self.times), "fallback": self.fallback, "failed": self.failed,
                 "median_s": float(np.median(t)), "p99_s": float(np.percentile(t, 99)),
-                "max_s": float(np.max(t)), "max_ratio": self.max_ratio}
+                "max_s": float(np.max(t)), "period_median_s": float(np.median(per)),
+                "period_p99_s": float(np.percentile(per, 99)), "max_ratio": self.max_ratio}
 
 
 class MPCController:
@@ -465,7 +467,9 @@ class MPCController:
             world = self._source()
             progress = np.stack([self._progress(g[0]) for g in guesses])
             params = self._parameters(rows, o, world, x0, progress)
+            spent = np.zeros(rows_n // self.n)
             for k, r in enumerate(rows):
+                t0 = time.perf_counter()
                 fresh = memory.plans[r] is None
                 plan = self._solve(guesses[k], params[k])
                 if fresh:  # a first solve: again, with the geometry along its own plan
@@ -473,10 +477,12 @@ class MPCController:
                                             self._progress(plan.w)[None])
                     plan = self._solve((plan.w, plan.lam_x, plan.lam_g), redo[0])
                 memory.plans[r] = plan
-        for r, plan in enumerate(memory.plans):
-            assert plan is not None
-            actions[r] = plan.action
-            plan.count += 1
+                spent[r // self.n] += time.perf_counter() - t0
+            self.stats.period_times.extend(spent[np.unique(rows // self.n)].tolist())
+        for row, held in enumerate(memory.plans):
+            assert held is not None
+            actions[row] = held.action
+            held.count += 1
         return actions, memory
 
     def _solve(self, guess: tuple[np.ndarray, Any, Any], params: np.ndarray) -> Plan:
@@ -530,3 +536,54 @@ def mpc_policy(scenario: Scenario, params: dict[str, str] | None = None,
                spec_text: str = "mpc") -> MPCController:
     """The MPC for a scenario, with the settings of a spec's parameters."""
     return MPCController(scenario, settings_from_params(params or {}, spec_text))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m baselines.mpc``: solve times of the MPC per vehicle and per control period,
+    one world at a time (so a period's time is all its vehicles' solves, on one core)."""
+    import argparse
+    import json
+    import sys
+
+    from benchmarks.cases import SUITE_VERSION, VERSION_DYNAMICS, VERSION_SCENARIOS, make_case
+    from benchmarks.suite import run_batch
+    from coordpf_env.metrics import episode_metrics
+    from coordpf_env.scenario import SCENARIOS
+
+    p = argparse.ArgumentParser(prog="python -m baselines.mpc", description=main.__doc__)
+    p.add_argument("--scenario", default="paper")
+    p.add_argument("--policy", default="mpc", help="an mpc spec, e.g. mpc:horizon=3")
+    p.add_argument("--cases", type=int, default=1, help="benchmark cases 0..K-1")
+    p.add_argument("--json", default=None, help="also write the numbers here")
+    a = p.parse_args(sys.argv[1:] if argv is None else argv)
+    tables = (VERSION_SCENARIOS[SUITE_VERSION], VERSION_DYNAMICS[SUITE_VERSION], SCENARIOS)
+    sc = next((t[a.scenario] for t in tables if a.scenario in t), None)
+    if sc is None:
+        print(f"python -m baselines.mpc: unknown scenario {a.scenario!r}", file=sys.stderr)
+        return 2
+    from agents.policies import load_policy
+
+    policy = load_policy(a.policy, sc)
+    if not isinstance(policy, MPCController):
+        print(f"python -m baselines.mpc: --policy must be an mpc spec, got {a.policy!r}",
+              file=sys.stderr)
+        return 2
+    rms = []
+    t0 = time.perf_counter()
+    for i in range(a.cases):
+        case = make_case(a.scenario, sc, i)
+        traj = run_batch(sc, [case], policy)[0]
+        rms.append(episode_metrics(traj)["formation_rms"])
+    doc = {"scenario": a.scenario, "policy": a.policy, "cases": a.cases,
+           "control_period_s": policy.problem.period, "intervals": policy.problem.m,
+           "formation_rms": rms, "wall_s": round(time.perf_counter() - t0, 1),
+           **policy.stats.summary()}
+    print(json.dumps(doc, indent=1))
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(doc, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -90,7 +90,7 @@ def default_gains(policy: str, scenario: Scenario) -> dict[str, float]:
     """The searched gains' values in the policy the plain spec ``policy`` loads."""
     from agents.policies import load_policy
 
-    p = load_policy(policy, scenario)
+    p: Any = load_policy(policy, scenario)
     gains = p.gains.s5 if hasattr(p.gains, "s5") else p.gains  # backstepping: its S5 gains
     return {k: float(getattr(gains, k)) for k in SPACES[policy]}
 

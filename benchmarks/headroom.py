@@ -88,7 +88,7 @@ def headroom(cases: dict[str, dict[tuple[str, int], list[float]]], rows: Sequenc
         for name, lab in rows_here:
             if lab not in versus:
                 continue
-            for ref_name, ref in (("paper's law", "lyapunov"), ("ILOS", "ilos")):
+            for ref in ("lyapunov", "ilos"):
                 if ref in score and ref != lab:
                     p = stats.probability_of_improvement(score[lab][None], score[ref][None],
                                                          n_boot=n_boot)

@@ -13,8 +13,8 @@ pytest.importorskip("casadi", reason="the [mpc] extra (casadi) is not installed"
 
 from agents.policies import load_policy  # noqa: E402
 from baselines.mpc import MPCController, MPCSettings, VehicleProblem, _casadi  # noqa: E402
-from benchmarks.suite import run_batch  # noqa: E402
 from benchmarks.cases import Case  # noqa: E402
+from benchmarks.suite import run_batch  # noqa: E402
 from coordpf_env.conditions import Conditions, ConstantCurrent  # noqa: E402
 from coordpf_env.core import FleetCore, FleetState  # noqa: E402
 from coordpf_env.metrics import episode_metrics  # noqa: E402
