@@ -61,6 +61,8 @@ def test_tuned_spec_round_trips_and_reproduces_its_objective(tuned_file: Path) -
     assert doc["format"] == FORMAT and doc["policy"] == "lyapunov"
     assert doc["command"].startswith("coordpf tune lyapunov --scenario line")
     assert doc["wall_s"] > 0 and len(doc["trials"]) == 4
+    defaults = LyapunovController().gains
+    assert doc["trials"][0]["gains"] == {k: getattr(defaults, k) for k in doc["gains"]}
     assert doc["objective"]["value"] <= doc["objective"]["default_value"]  # defaults: trial 0
     policy = load_policy(f"lyapunov@{tuned_file}", "line")
     assert isinstance(policy, LyapunovController)
