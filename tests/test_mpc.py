@@ -162,8 +162,10 @@ def test_real_time_on_paper_circle() -> None:
                              horizon=10.0)
     _, policy = _run(sc, "mpc")
     s = policy.stats.summary()
-    assert s["solves"] == 2 * (1 + 50) + 2  # two vehicles, a repeated first solve each
-    assert policy.problem.period == pytest.approx(0.2)
+    assert s["solves"] == 2 * 50 + 2  # every 4 of 200 steps, two vehicles, a repeated first
+    assert len(policy.stats.period_times) == 50  # per period: both vehicles' solves
+    assert policy.problem.period == pytest.approx(0.2) and policy.problem.steps == 4
+    assert 0.0 < s["median_s"] <= s["p99_s"] <= s["max_s"]
 
 
 # ------------------------------------------------------------------ spec and misuse

@@ -14,6 +14,7 @@ def test_ray_tune_reproduces_the_local_search_on_one_node() -> None:
     obj = Objective("ilos", "pair_line", 1)
     local = search_local(obj, 4, seed=11)
     remote = search_ray(obj, 4, seed=11, workers=1)
-    assert [g for g, _ in remote] == [g for g, _ in local]
-    assert [v for _, v in remote] == [v for _, v in local]
+    print("local", local, "\nremote", remote)
+    # the same trials (gains and objective); Ray's result grid need not keep their order
+    assert sorted(remote, key=repr) == sorted(local, key=repr)
     assert local[0][0] == {"delta": 2.0, "sigma": 0.5, "k_psi": 1.0, "k4": 1.0}  # the defaults
