@@ -562,9 +562,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"python -m baselines.mpc: unknown scenario {a.scenario!r}", file=sys.stderr)
         return 2
     from agents.policies import load_policy
+    from baselines.mpc import MPCController as Controller  # the class, also under -m
 
     policy = load_policy(a.policy, sc)
-    if not isinstance(policy, MPCController):
+    if not isinstance(policy, Controller):
         print(f"python -m baselines.mpc: --policy must be an mpc spec, got {a.policy!r}",
               file=sys.stderr)
         return 2
