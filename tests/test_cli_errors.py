@@ -204,7 +204,11 @@ def test_every_policy_name_is_accepted_by_eval_and_bench(ws: Path) -> None:
     from agents.policies import NAMED, load_policy
     from benchmarks import suite as bs
 
+    import importlib.util
+
     for name in NAMED:
+        if name == "mpc" and importlib.util.find_spec("casadi") is None:
+            continue  # the [mpc] extra (tests/test_mpc.py runs it where it is installed)
         load_policy(name, "line")
         bs.check_spec(name)
     assert bs.resolve_spec("ppo") == str(bs.PRETRAINED)
