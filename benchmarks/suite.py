@@ -19,6 +19,9 @@ not depend on the worker count, the order or where the jobs ran.
 
 A policy spec is ``lyapunov`` / ``lyapunov:gamma=0.1,k2=2`` (the S5 controller with
 gain overrides), ``ilos`` / ``ilos:delta=5`` (integral LOS, :mod:`baselines.ilos`),
+``lyapunov@tuned`` / ``ilos@FILE`` (tuned gains, :mod:`baselines.tuned`), ``mpc`` /
+``mpc:current=blind`` (the NMPC oracle, :mod:`baselines.mpc`; it reads the simulator
+state too, which :func:`attach_state` gives it),
 ``zero``, ``random`` (seeded per case), ``ppo`` (the shipped :data:`PRETRAINED` policy),
 a training run folder, or ``NAME=RUN1,RUN2,...``: several training seeds of one
 configuration, aggregated as a group (IQM with stratified
@@ -445,7 +448,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"suite version (default {SUITE_VERSION}, the latest; v1 is "
                         "reproduced byte for byte)")
     p.add_argument("--policy", action="append", default=[], metavar="SPEC",
-                   help="lyapunov[:gamma=0.1,...] | ilos[:delta=5,...] | zero | random | ppo | "
+                   help="lyapunov[:gamma=0.1,...] | ilos[:delta=5,...] | lyapunov@tuned | "
+                        "mpc[:current=blind] | zero | random | ppo | "
                         "RUN_DIR | "
                         "NAME=RUN1,RUN2,... (repeatable; default: lyapunov, "
                         "lyapunov:gamma=0.1 and ppo if shipped)")
