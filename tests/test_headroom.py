@@ -1,0 +1,60 @@
+"""The headroom figure's script: paired cases across results folders, the best learned row."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.headroom import main
+
+
+def _write(folder: Path, rows: list[tuple[str, str, int, float]]) -> None:
+    folder.mkdir(parents=True)
+    with open(folder / "cases.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["policy", "run", "scenario", "case", "formation_rms"])
+        for policy, scenario, case, value in rows:
+            w.writerow([policy, 0, scenario, case, value])
+
+
+def test_headroom_pairs_cases_and_picks_the_best_learned(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    lyap = rng.uniform(1.0, 2.0, 6)
+    a = [("lyapunov", "s", i, v) for i, v in enumerate(lyap)]
+    a += [("ilos", "s", i, v * 0.9) for i, v in enumerate(lyap)]
+    a += [("ppo_a", "s", i, v * 1.1) for i, v in enumerate(lyap)]
+    a += [("ppo_b", "s", i, v * 0.95) for i, v in enumerate(lyap)]
+    # the MPC ran cases 0..3 only, in another folder: the figure uses those four
+    b = [("mpc", "s", i, v * 0.5) for i, v in enumerate(lyap[:4])]
+    _write(tmp_path / "a", a)
+    _write(tmp_path / "b", b)
+    out = tmp_path / "out"
+    assert main(["--results", str(tmp_path / "a"), "--results", str(tmp_path / "b"),
+                 "--row", "paper's law=lyapunov", "--row", "ILOS=ilos", "--row", "MPC=mpc",
+                 "--learned", "ppo_a", "--learned", "ppo_b", "--versus", "mpc",
+                 "--n-boot", "200", "--out", str(out)]) == 0
+    doc = json.loads((out / "headroom.json").read_text())["scenarios"]["s"]
+    assert doc["cases"] == 4
+    assert doc["rows"]["paper's law"]["mean"] == pytest.approx(lyap[:4].mean())
+    assert doc["rows"]["MPC"]["mean"] == pytest.approx(0.5 * lyap[:4].mean())
+    assert doc["rows"]["best learned"]["label"] == "ppo_b"
+    assert doc["rows"]["best learned"]["mean"] == pytest.approx(0.95 * lyap[:4].mean())
+    assert doc["rows"]["MPC"]["p_better_than_lyapunov"][0] == 1.0
+    assert doc["rows"]["MPC"]["p_better_than_ilos"][0] == 1.0
+    assert (out / "headroom.png").stat().st_size > 0
+    assert "| s | 4 |" in (out / "headroom.md").read_text()
+
+
+def test_headroom_refuses_unknown_labels_and_folders(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    _write(tmp_path / "a", [("lyapunov", "s", 0, 1.0)])
+    assert main(["--results", str(tmp_path / "a"), "--row", "x=nothing",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "nothing" in capsys.readouterr().err
+    assert main(["--results", str(tmp_path / "none"), "--row", "lyapunov",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "cases.csv" in capsys.readouterr().err
