@@ -201,10 +201,10 @@ def test_debug_shows_the_traceback(ws: Path, capsys: pytest.CaptureFixture[str])
 def test_every_policy_name_is_accepted_by_eval_and_bench(ws: Path) -> None:
     """One resolution (agents.policies): the names eval takes, bench takes, and back."""
     pytest.importorskip("stable_baselines3")
+    import importlib.util
+
     from agents.policies import NAMED, load_policy
     from benchmarks import suite as bs
-
-    import importlib.util
 
     for name in NAMED:
         if name == "mpc" and importlib.util.find_spec("casadi") is None:
