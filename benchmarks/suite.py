@@ -19,6 +19,9 @@ not depend on the worker count, the order or where the jobs ran.
 
 A policy spec is ``lyapunov`` / ``lyapunov:gamma=0.1,k2=2`` (the S5 controller with
 gain overrides), ``ilos`` / ``ilos:delta=5`` (integral LOS, :mod:`baselines.ilos`),
+``lyapunov@tuned`` / ``ilos@FILE`` (tuned gains, :mod:`baselines.tuned`), ``mpc`` /
+``mpc:current=blind`` (the NMPC oracle, :mod:`baselines.mpc`; it reads the simulator
+state too, which :func:`attach_state` gives it),
 ``zero``, ``random`` (seeded per case), ``ppo`` (the shipped :data:`PRETRAINED` policy),
 a training run folder, or ``NAME=RUN1,RUN2,...``: several training seeds of one
 configuration, aggregated as a group (IQM with stratified
@@ -200,8 +203,27 @@ def run_batch(scenario: Scenario, cases: Sequence[Case], policy: Policy,
     policy, case.seed)`` gives.
     """
     task = FleetTask(scenario, len(cases), minimal_obs)
-    return run_episodes(task, policy, _initial_state(task, cases),
+    initial = _initial_state(task, cases)
+    return run_episodes(task, policy, initial, on_step=attach_state(policy, task, initial),
                         who=f"the policy on {scenario.name}")
+
+
+def attach_state(policy: Policy, task: FleetTask, initial: FleetState
+                 ) -> Callable[[Any], None] | None:
+    """For a policy that reads the simulator state beside the observation (it has
+    ``attach(core, state)``, e.g. :class:`baselines.mpc.MPCController`): attach it to the
+    task's worlds from ``initial`` on, and return the episode loop's ``on_step`` that keeps
+    it current; None for every other policy."""
+    attach = getattr(policy, "attach", None)
+    if not callable(attach):
+        return None
+    current = [initial]
+    attach(task.core, lambda: current[0])
+
+    def follow(res: Any) -> None:
+        current[0] = res.state
+
+    return follow
 
 
 @dataclass(frozen=True)
@@ -426,7 +448,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"suite version (default {SUITE_VERSION}, the latest; v1 is "
                         "reproduced byte for byte)")
     p.add_argument("--policy", action="append", default=[], metavar="SPEC",
-                   help="lyapunov[:gamma=0.1,...] | ilos[:delta=5,...] | zero | random | ppo | "
+                   help="lyapunov[:gamma=0.1,...] | ilos[:delta=5,...] | lyapunov@tuned | "
+                        "mpc[:current=blind] | zero | random | ppo | "
                         "RUN_DIR | "
                         "NAME=RUN1,RUN2,... (repeatable; default: lyapunov, "
                         "lyapunov:gamma=0.1 and ppo if shipped)")
