@@ -38,6 +38,7 @@ exclude_patterns = [
     # rendered from the JSON beside them (the coordpf-table directive), not read as pages
     "learners*/*.md",
     "results/*/*.md",
+    "baselines/*/*.md",
 ]
 
 # MyST: $...$ / $$...$$ maths (docs/maths.md), anchors for the in-page links (#s1-vehicle)
