@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from abc import ABC
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -106,6 +106,12 @@ class Path(ABC):
     closed: bool
     #: the path reduced to arrays for the compiled geometry (set at construction)
     kernel: K.PathKernel
+    #: computed fields left out of a scenario's identity
+    #: (:func:`coordpf_env.scenario.config_hash`): those whose last digits depend on
+    #: the machine (libm, SIMD), not only on the declared fields. A closed form's
+    #: ``length`` (a circle's 2 pi r, a chain's sum of segment lengths) is correctly
+    #: rounded arithmetic on declared numbers, the same on every IEEE-754 machine.
+    identity_omits: ClassVar[tuple[str, ...]] = ()
 
     def evaluate(self, sigma: ArrayLike) -> PathSample:
         """Geometry at arc lengths ``sigma`` [m] (any shape, any real values).
@@ -531,6 +537,9 @@ class ParametricPath(Path):
     closed, periodic (repeats with a translation, e.g. a sinusoid) or open
     (straight continuation beyond its ends).
     """
+
+    #: the arc length is a quadrature of sin/cos/sqrt of the curve (machine-dependent digits)
+    identity_omits: ClassVar[tuple[str, ...]] = ("length",)
 
     _t0: float
     _t1: float

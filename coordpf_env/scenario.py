@@ -319,13 +319,14 @@ class Scenario:
 def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """A JSON-ready description of a scenario (path class name included).
 
-    Fields at their "off" defaults that later versions added (``conditions`` None) are
-    left out, so that the description and :func:`config_hash` of every scenario that
-    existed before them are unchanged.
+    Optional parts at their "off" defaults (``conditions`` None, the kinematic
+    ``vehicle``) are left out: a scenario is described by what it sets, so adding an
+    optional part to the library leaves the description of every scenario without it,
+    and its :func:`config_hash`, as they are.
     """
     out = dataclasses.asdict(scenario)
     if isinstance(scenario.vehicle, Kinematic):
-        del out["vehicle"]  # the default model: config hashes of kinematic scenarios unchanged
+        del out["vehicle"]  # the default model (S1)
     else:
         out["vehicle"] = {"type": type(scenario.vehicle).__name__, **out["vehicle"]}
     out["path"] = {"type": type(scenario.path).__name__, **dataclasses.asdict(scenario.path)}  # type: ignore[call-overload]
@@ -339,9 +340,22 @@ def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     return out
 
 
+def scenario_identity(scenario: Scenario) -> dict[str, Any]:
+    """What identifies a scenario: :func:`scenario_dict` without the computed path
+    fields whose digits depend on the machine (the path class's ``identity_omits``, e.g.
+    a parametric path's quadrature arc length). Every remaining number is declared or
+    correctly rounded arithmetic on declared numbers, so the identity is the same on
+    every IEEE-754 machine, numpy and numba version."""
+    out = scenario_dict(scenario)
+    for name in type(scenario.path).identity_omits:
+        del out["path"][name]
+    return out
+
+
 def config_hash(scenario: Scenario) -> str:
-    """Short, stable digest of a scenario's full configuration."""
-    text = json.dumps(scenario_dict(scenario), sort_keys=True, default=str)
+    """Short digest of a scenario's identity (:func:`scenario_identity`), the same on
+    every machine; benchmark cases and result files are keyed by it."""
+    text = json.dumps(scenario_identity(scenario), sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
@@ -518,5 +532,5 @@ def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:
 __all__ = [
     "AUV3DOF", "Composite", "DynamicUnicycle", "FixedStart", "Kinematic", "VEHICLE_NAMES",
     "RandomStart", "RewardWeights", "SCENARIOS", "Scenario",
-    "VehicleLimits", "config_hash", "get_scenario", "scenario_dict",
+    "VehicleLimits", "config_hash", "get_scenario", "scenario_dict", "scenario_identity",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import hashlib
@@ -19,17 +20,28 @@ from benchmarks.records import METRICS, CaseResult, PolicyEntry
 from benchmarks.report import aggregate, write_cases_csv, write_markdown
 from coordpf_env.metrics import PER_VEHICLE
 from coordpf_env.observation import OBS_DIM, observation_names
-from coordpf_env.scenario import SCENARIOS, config_hash
+from coordpf_env.scenario import SCENARIOS, config_hash, scenario_dict, scenario_identity
 
 DATA = Path(__file__).with_name("data")
-#: sha256 over v1's case ids, seeds and per-case config hashes, then its scenarios'
-#: config hashes, computed from main at 03beb72 (before suite v2)
-V1_FINGERPRINT = "1803263b6c0c5679f8059eb956aef5e4ee42ac90a2104bf190e66a62e43a9cca"
+#: config_hash of every v1 scenario: declared data only (scenario_identity), so exact on
+#: every machine. paper, line, circle, racetrack and the hard scenarios on lines, circles
+#: and chains carry their closed-form lengths; the parametric paths carry none.
+V1_CONFIG_HASHES = {
+    "paper": "b0d86bf22fdd", "line": "5364b266d3c1", "circle": "bac8e23f5bfb",
+    "sine": "42d611485f46", "figure_eight": "32a3c3878777", "racetrack": "fc15522f47a0",
+    "fleet5": "37f553068a4a", "waypoints": "b2292ccd8bc7", "varying_speed": "442fa4a17880",
+    "tight_circle": "5a93768078ee", "large_error": "c403bdee0fc1",
+    "out_of_order": "da9482a76e73", "fleet8": "ed5715f83959", "pair_line": "f7fd8bb31cdd",
+    "racetrack_g1": "ba3520e6ee5d", "tight_limits": "fb213ec89325",
+}
+#: sha256 over v1's "case_id seed" lines (integers: exact everywhere)
+V1_SEEDS = "80d0466d7f3e1f3da2076873bb265e0155d91a6918c9d085e49b10deb592060e"
+#: sha256 over v1's "case_id config_hash" lines (the paper's jittered FixedStarts are
+#: uniform draws added to declared positions: correctly rounded, exact everywhere)
+V1_CASE_CONFIGS = "3902d0d786b643fa4dfd9c6099cf73a47d49f97387481bd30e832d1f42e64063"
 
 
-def fingerprint(suite: bc.Suite) -> str:
-    lines = [f"{c.case_id} {c.seed} {config_hash(c.scenario)}" for c in suite.cases]
-    lines += [f"{k} {v}" for k, v in suite.config_hashes().items()]
+def _digest(lines: list[str]) -> str:
     return hashlib.sha256("\n".join(lines).encode()).hexdigest()
 
 
@@ -42,7 +54,27 @@ def v2() -> bc.Suite:
 def test_v1_cases_seeds_and_configs_are_pinned() -> None:
     v1 = bc.build_suite("full", version="v1")
     assert v1.version == "v1" and len(v1.cases) == 320
-    assert fingerprint(v1) == V1_FINGERPRINT
+    assert v1.config_hashes() == V1_CONFIG_HASHES
+    assert _digest([f"{c.case_id} {c.seed}" for c in v1.cases]) == V1_SEEDS
+    assert _digest([f"{c.case_id} {config_hash(c.scenario)}" for c in v1.cases]) \
+        == V1_CASE_CONFIGS
+    jittered = {c.scenario_name for c in v1.cases
+                if config_hash(c.scenario) != V1_CONFIG_HASHES[c.scenario_name]}
+    assert jittered == {"paper"}  # the one FixedStart scenario
+
+
+def test_identity_ignores_machine_dependent_digits() -> None:
+    """A parametric path's arc length (a quadrature through sin/cos) does not enter the
+    identity: perturbing its last digits leaves config_hash as it is, while a declared
+    field (and a closed form's exact length) does enter it."""
+    sine = SCENARIOS["sine"]
+    nudged = copy.copy(sine.path)
+    object.__setattr__(nudged, "length", math.nextafter(sine.path.length, math.inf))
+    assert config_hash(dataclasses.replace(sine, path=nudged)) == config_hash(sine)
+    assert "length" not in scenario_identity(sine)["path"]
+    assert scenario_dict(sine)["path"]["length"] == sine.path.length  # still described
+    assert config_hash(dataclasses.replace(sine, k1=1.5)) != config_hash(sine)
+    assert scenario_identity(SCENARIOS["paper"])["path"]["length"] == 2 * math.pi * 50.0
 
 
 def test_v1_mini_cases_csv_is_unchanged(tmp_path: Path) -> None:
