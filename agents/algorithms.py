@@ -120,6 +120,15 @@ class Algorithm:
                       if k not in ("self", *self.policy_set_by_algo)]
         unknown_keys(list(pk), allowed_pk, f"{where}policy_kwargs.")
 
+    #: the config key that sizes the algorithm's buffer, and what the buffer is
+    buffer_key = ""
+    buffer_text = ""
+
+    def buffer_floats(self, kwargs: Mapping[str, Any], slots: int, obs_dim: int,
+                      act_dim: int) -> int:
+        """float32 entries of the buffer SB3 allocates for ``kwargs`` on ``slots`` envs."""
+        raise NotImplementedError
+
     def optimizer_state(self, model: Any) -> dict[str, Any]:
         raise NotImplementedError
 
@@ -149,6 +158,15 @@ class PPOAlgorithm(Algorithm):
              "n_epochs": integer(1), "gamma": unit(), "gae_lambda": unit(lo_open=False),
              "clip_range": positive(), "ent_coef": non_negative(), "vf_coef": non_negative(),
              "max_grad_norm": positive(), "target_kl": optional(positive())}
+
+    buffer_key = "n_steps"
+    buffer_text = "rollout buffer (n_steps x slots x (observation + action + 6))"
+
+    def buffer_floats(self, kwargs: Mapping[str, Any], slots: int, obs_dim: int,
+                      act_dim: int) -> int:
+        # SB3 RolloutBuffer: observations, actions, and rewards, returns, episode starts,
+        # values, log-probabilities, advantages
+        return int(kwargs.get("n_steps", 2048)) * slots * (obs_dim + act_dim + 6)
 
     def model_class(self) -> Any:
         from stable_baselines3 import PPO
@@ -190,6 +208,16 @@ class SACAlgorithm(Algorithm):
              "optimize_memory_usage": (lambda v: isinstance(v, bool), "true or false"),
              "use_sde": (lambda v: isinstance(v, bool), "true or false"),
              "sde_sample_freq": integer(-1), "stats_window_size": integer(1)}
+
+    buffer_key = "buffer_size"
+    buffer_text = "replay buffer (buffer_size x (2 observations + action + 3))"
+
+    def buffer_floats(self, kwargs: Mapping[str, Any], slots: int, obs_dim: int,
+                      act_dim: int) -> int:
+        # SB3 ReplayBuffer: buffer_size // slots rows of slots transitions, each holding
+        # the observation, the next one, the action, the reward, done and timeout
+        rows = max(int(kwargs.get("buffer_size", 1_000_000)) // slots, 1)
+        return rows * slots * (2 * obs_dim + act_dim + 3)
 
     def model_class(self) -> Any:
         from stable_baselines3 import SAC

@@ -132,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``coordpf eval``."""
-    from agents.policies import PPOPolicy, fit_layout, load_for, needs_rl
+    from agents.policies import PPOPolicy, fit_layout, load_for, needed_modules
     from coordpf_env.scenario import get_scenario
 
     args = build_parser().parse_args(list(argv) if argv is not None else None)
@@ -140,8 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def body() -> int:
         if args.json is not None:
             check_output_file(args.json, "--json")
-        if needs_rl(args.policy):
-            require(("torch", "stable_baselines3"), f"evaluating {args.policy!r}")
+        require(needed_modules(args.policy), f"evaluating {args.policy!r}")
         scenario = get_scenario(args.scenario)  # an ideal-world model runs on S8 layouts
         policy = load_for(args.policy, scenario, trust=args.trust)
         if isinstance(policy, PPOPolicy):

@@ -52,6 +52,7 @@ from agents.run_folder import (
     BEST_DIR,
     CONFIG_FILE,
     MODEL_DIR,
+    STATE_FILE,
     NormalizerStats,
     RunFolderError,
     is_legacy,
@@ -90,8 +91,21 @@ def resolve_spec(spec: str) -> str:
 
 
 def needs_rl(spec: str) -> bool:
-    """Whether a spec names a trained policy (needing the ``[rl]`` extra to load)."""
+    """Whether a spec names a trained policy (needing an extra to load)."""
     return spec in SHIPPED or spec.partition(":")[0] not in NAMED
+
+
+def needed_modules(spec: str) -> tuple[str, ...]:
+    """The packages loading ``spec`` imports: none for a named controller, ray and torch
+    for a ``coordpf train rllib`` run folder (the ``[ray]`` extra), torch and
+    stable-baselines3 for every other trained policy (``[rl]``)."""
+    from agents.rllib_policy import is_rllib_run
+
+    if not needs_rl(spec):
+        return ()
+    if spec not in SHIPPED and is_rllib_run(spec):
+        return ("ray", "torch")
+    return ("torch", "stable_baselines3")
 
 
 def vecnormalize_file(model_path: FsPath) -> FsPath:
@@ -118,6 +132,7 @@ class TrainedPolicy:
             ``VecNormalize`` in training), or None when the run did not normalise.
         source: where it was loaded from (for messages).
         num_timesteps: training steps behind the weights, when known.
+        layout: the names of the observation columns it was trained on, when known.
         residual: for a residual run, its spec bound to the scenario's reference
             (:class:`agents.residual.Residual`): the action is then the composition.
             With the integral feature the policy is recurrent: its state is the rows'
@@ -128,8 +143,11 @@ class TrainedPolicy:
     """
 
     def __init__(self, model: Any, obs_normalizer: Any = None, source: str = "",
-                 num_timesteps: int | None = None, residual: Residual | None = None) -> None:
+                 num_timesteps: int | None = None, residual: Residual | None = None,
+                 layout: tuple[str, ...] | None = None) -> None:
         self.model = model
+        #: the observation columns the policy reads, by name (None: unknown, width only)
+        self.layout = layout
         self.obs_normalizer = obs_normalizer  # normalize_obs never updates its statistics
         self.source = source
         self.num_timesteps = num_timesteps
@@ -289,6 +307,16 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
     if state_dir is not None:
         state = read_state(state_dir)
         spec = state.residual
+        try:
+            record = run_config(state_dir)
+        except RunFolderError:
+            record = {}  # evaluating needs only the state; config.json adds checks
+        if isinstance(record.get("config"), dict) and "residual" in record["config"] \
+                and record["config"]["residual"] != state.meta.get("residual"):
+            raise RunFolderError(
+                f"{str(state_dir / STATE_FILE)!r}: residual {state.meta.get('residual')!r} "
+                f"differs from the run's config.json ({record['config']['residual']!r}); "
+                "the state has been edited")
         residual = None
         if spec is not None:
             if scenario is None:
@@ -297,7 +325,7 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
                                      "which needs the scenario (load_policy(spec, scenario))")
             residual = Residual(spec, get_scenario(scenario))
         return TrainedPolicy(state.build_policy(), state.normalizer, str(state_dir),
-                             state.num_timesteps, residual)
+                             state.num_timesteps, residual, state_layout(state.meta, record))
     if is_legacy(p):
         if not trust:
             raise RunFolderError(f"{str(p)!r} is a legacy SB3 run folder/model (pickles): "
@@ -307,6 +335,44 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
     raise RunFolderError(f"no PPO model at {str(p)!r}: expected a run folder of coordpf train "
                          f"(with {BEST_DIR}/ or {MODEL_DIR}/), one of its states, or a legacy "
                          "model .zip")
+
+
+def state_layout(meta: dict[str, Any], record: dict[str, Any]) -> tuple[str, ...] | None:
+    """The observation layout (column names) a state's policy reads: its state.json's
+    ``observation_names``, else the layout of its run's training config (config.json),
+    else None (unknown: only the width can be checked)."""
+    if isinstance(meta.get("observation_names"), list):
+        return tuple(meta["observation_names"])
+    cfg = record.get("config")
+    if not isinstance(cfg, dict):
+        return None
+    from agents.train import layout_of
+
+    try:
+        return layout_of({"curriculum": None, "minimal_obs": False, **cfg})
+    except (ValueError, KeyError, TypeError):
+        return None
+
+
+def check_layout(policy: Any, spec: str, scenario: Scenario) -> None:
+    """Refuse a policy whose observation layout (by name) is not the leading columns of
+    ``scenario``'s (full or minimal): equal widths with other columns are refused too."""
+    layout = getattr(policy, "layout", None)
+    if layout is None:
+        return
+    for minimal in (False, True):
+        names = observation_names(scenario, minimal)
+        if names[:len(layout)] == layout:
+            return
+    names = observation_names(scenario, bool(getattr(policy, "minimal_obs", False)))
+    at = next((i for i, (a, b) in enumerate(zip(layout, names, strict=False)) if a != b),
+              min(len(layout), len(names)))
+    theirs = layout[at] if at < len(layout) else "nothing"
+    ours = names[at] if at < len(names) else "nothing"
+    raise ValueError(f"trained model {spec!r} reads the observation layout "
+                     f"[{', '.join(layout)}]; scenario {scenario.name!r} observes "
+                     f"[{', '.join(names)}]: column {at} is {theirs!r} for the model, {ours!r} "
+                     "in the scenario")
 
 
 def _parse_params(text: str, spec: str) -> dict[str, str]:
@@ -414,6 +480,7 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
         return rllib
     # --- end rllib
     policy = load_ppo(path, trust=trust, scenario=sc)
+    check_layout(policy, spec, sc)
     full, minimal = (len(observation_names(sc)), len(observation_names(sc, minimal=True)))
     if policy.obs_dim not in (full, minimal):  # the scenario's layout (S8d, S9 extras)
         raise ValueError(f"trained model {spec!r} has observation dimension {policy.obs_dim}; "

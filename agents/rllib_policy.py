@@ -129,7 +129,7 @@ def load_rllib(run: str | FsPath) -> RLlibPolicy:
 
     doc = read_marker(run)
     vehicle_modules = list(doc["vehicle_modules"])
-    base = FsPath(run) / doc.get("checkpoint", CHECKPOINT_DIR)
+    base = FsPath(run).resolve() / doc.get("checkpoint", CHECKPOINT_DIR)  # RLlib wants URIs
     folder = base.joinpath(*MODULES_SUBDIR)
     modules = {}
     for mid in sorted(set(vehicle_modules)):

@@ -41,8 +41,18 @@ from agents.rllib_policy import (
     SHARED_MODULE,
     load_rllib,
 )
+from coordpf_env.commandline import (
+    CommandParser,
+    UsageError,
+    check_output_dir,
+    check_ray_address,
+    require,
+    run_command,
+)
 from coordpf_env.scenario import SCENARIOS, get_scenario, scenario_dict
 
+#: seeds lie below this (numpy's legacy seeding, which RLlib uses, takes 32 bits)
+SEED_LIMIT = 2**32
 #: RLlib's name of the env (see :func:`make_env`)
 ENV_NAME = "coordpf_parallel"
 POLICY_MODES = ("shared", "per-vehicle")
@@ -110,6 +120,9 @@ def check_config(cfg: Mapping[str, Any]) -> None:
                     ("minibatch_size", 1), ("num_epochs", 1), ("seed", 0),
                     ("checkpoint_every", 1), ("eval_episodes", 0), ("eval_seed", 0)):
         _int(cfg, key, lo)
+    if cfg["seed"] >= SEED_LIMIT:
+        raise ValueError(f"seed (--seed) must be below 2**32 = {SEED_LIMIT} (RLlib seeds numpy "
+                         f"and torch with it), got {cfg['seed']!r}")
     if cfg["max_cycles"] is not None:
         _int(cfg, "max_cycles", 1)
     if cfg["minibatch_size"] > cfg["train_batch_size"]:
@@ -211,7 +224,7 @@ def train_rllib(cfg: Mapping[str, Any], out: str | FsPath, ray_address: str | No
 
     check_config(cfg)
     t0 = time.perf_counter()
-    run = FsPath(out)
+    run = check_out(out)
     run.mkdir(parents=True, exist_ok=True)
     agents = agent_ids_of(cfg)
     vehicle_modules = [SHARED_MODULE] * len(agents) if cfg["policy_mode"] == "shared" else agents
@@ -255,6 +268,16 @@ def train_rllib(cfg: Mapping[str, Any], out: str | FsPath, ray_address: str | No
     return run
 
 
+def check_out(out: str | FsPath) -> FsPath:
+    """The run folder ``out`` as an absolute path (RLlib checkpoints are URIs); it must be
+    new or empty (UsageError naming ``--out``)."""
+    run = check_output_dir(out)
+    if run.is_dir() and any(run.iterdir()):
+        raise UsageError(f"--out {str(run)!r} is not empty; choose a new folder (an RLlib run "
+                         "is not resumed)")
+    return run.resolve()
+
+
 def _hidden(text: str) -> list[int]:
     try:
         sizes = [int(h) for h in text.split(",") if h.strip()]
@@ -268,8 +291,8 @@ def _hidden(text: str) -> list[int]:
 
 def build_parser() -> argparse.ArgumentParser:
     d = DEFAULTS
-    p = argparse.ArgumentParser(prog="coordpf train rllib",
-                                description="Multi-agent PPO (RLlib) on a coordpf scenario.")
+    p = CommandParser(prog="coordpf train rllib",
+                      description="Multi-agent PPO (RLlib) on a coordpf scenario.")
     p.add_argument("--scenario", default=d["scenario"], help=f"one of {sorted(SCENARIOS)}")
     p.add_argument("--out", required=True, help="run folder, e.g. runs/rllib_paper")
     p.add_argument("--policy-mode", choices=POLICY_MODES, default=d["policy_mode"],
@@ -299,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``coordpf train rllib``."""
     args = build_parser().parse_args(list(argv) if argv is not None else None)
-    try:
+
+    def body() -> int:
         cfg = resolve_config(scenario=args.scenario, policy_mode=args.policy_mode,
                              env_runners=args.env_runners, iterations=args.iterations,
                              train_batch_size=args.train_batch, minibatch_size=args.minibatch,
@@ -308,15 +332,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                              minimal_obs=args.minimal_obs,
                              checkpoint_every=args.checkpoint_every,
                              eval_episodes=args.eval_episodes, eval_seed=args.eval_seed)
-    except ValueError as err:
-        print(f"coordpf train rllib: {err}", file=sys.stderr)
-        return 2
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        print("coordpf train rllib: needs ray[rllib]: pip install 'coordpf[ray]'",
-              file=sys.stderr)
-        return 2
-    run = train_rllib(cfg, args.out, args.ray_address)
-    print(f"coordpf train rllib: run saved in {run} (coordpf eval --policy {run})")
-    return 0
+        check_out(args.out)
+        if args.ray_address is not None:
+            check_ray_address(args.ray_address, "--ray-address")
+        require(("ray", "torch"), "coordpf train rllib")
+        run = train_rllib(cfg, args.out, args.ray_address)
+        print(f"coordpf train rllib: run saved in {run} (coordpf eval --policy {run})")
+        return 0
+
+    return run_command("coordpf train rllib", body, args.debug)

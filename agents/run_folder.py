@@ -6,9 +6,11 @@ renamed into place, so a state is either complete or absent), each with
 
     state.json        format, algorithm ("ppo" or "sac"; absent: "ppo"), residual (null
                       or the residual spec, :mod:`agents.residual`), num_timesteps,
-                      observation/action spaces, policy_kwargs, sha256 of the files below
-                      (written last); training states add n_updates (and SAC's
-                      log_ent_coef)
+                      observation/action spaces, observation_names (the layout's
+                      columns), policy_kwargs, sha256 of the files below; training
+                      states add n_updates (and SAC's log_ent_coef); last,
+                      ``state_sha256``: the sha256 of state.json's own other entries
+                      (:func:`state_digest`), so an edited state.json is refused too
     policy.pt         the policy state dict (``torch.load(weights_only=True)``): PPO's
                       ActorCriticPolicy, SAC's SACPolicy (actor, critic, critic target)
     optimizer.pt      the optimizer state dict (training states only; SAC: one per
@@ -33,7 +35,7 @@ import os
 import re
 import shutil
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any
@@ -75,6 +77,16 @@ def _number(doc: Mapping[str, Any], key: str, where: str, lo: float = 0.0) -> fl
             or not math.isfinite(value) or value < lo:
         raise RunFolderError(f"{where}: {key} must be a finite number >= {lo:g}, got {value!r}")
     return float(value)
+
+
+def _epsilon(doc: Mapping[str, Any], var: np.ndarray, where: str) -> float:
+    """VecNormalize divides by sqrt(var + epsilon): it must be > 0 where a variance is 0."""
+    eps = _number(doc, "epsilon", where)
+    if eps <= 0.0 and (var <= 0.0).any():
+        i = int(np.flatnonzero(var <= 0.0)[0])
+        raise RunFolderError(f"{where}: obs_rms.var[{i}] = 0 with epsilon = {eps!r}: the "
+                             "normalised observation would be 0/0; epsilon must be > 0")
+    return eps
 
 
 @dataclass
@@ -170,13 +182,26 @@ class NormalizerStats:
                    _number(r, "mean", f"{where} ret_rms", -math.inf),
                    _number(r, "var", f"{where} ret_rms"), _number(r, "count", f"{where} ret_rms"),
                    _number(doc, "clip_obs", where), _number(doc, "clip_reward", where),
-                   _number(doc, "epsilon", where), _number(doc, "gamma", where),
+                   _epsilon(doc, var, where), _number(doc, "gamma", where),
                    flags["norm_obs"], flags["norm_reward"])
 
 
 # --------------------------------------------------------------------------- writing
 def _sha256(path: FsPath) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+#: the entry of state.json that holds the digest of its other entries
+SELF_DIGEST = "state_sha256"
+
+
+def state_digest(meta: Mapping[str, Any]) -> str:
+    """sha256 of a state.json's entries other than :data:`SELF_DIGEST`, as canonical JSON
+    (sorted keys, no spaces; JSON numbers round-trip exactly, so the digest of a read
+    document equals the one written)."""
+    body = {k: v for k, v in meta.items() if k != SELF_DIGEST}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def write_json_atomic(path: FsPath, doc: Any) -> None:
@@ -189,7 +214,8 @@ def write_json_atomic(path: FsPath, doc: Any) -> None:
 def save_state(target: FsPath, policy: Any, normalizer: NormalizerStats | None,
                num_timesteps: int, policy_kwargs: Mapping[str, Any], *,
                optimizer: Any = None, extra: Mapping[str, Any] | None = None,
-               algorithm: str = "ppo", residual: Mapping[str, Any] | None = None) -> FsPath:
+               algorithm: str = "ppo", residual: Mapping[str, Any] | None = None,
+               observation_names: Sequence[str] | None = None) -> FsPath:
     """Write a state directory atomically (see the module docstring); returns ``target``.
 
     Args:
@@ -204,6 +230,8 @@ def save_state(target: FsPath, policy: Any, normalizer: NormalizerStats | None,
         extra: more JSON fields for ``state.json`` (e.g. the evaluation score).
         algorithm: ``"ppo"`` or ``"sac"`` (which policy class loading rebuilds).
         residual: the residual spec (:class:`agents.residual.ResidualSpec` as JSON), or None.
+        observation_names: the columns of the observation layout the policy reads
+            (:func:`coordpf_env.observation.observation_names`), or None (unknown).
     """
     import torch
 
@@ -229,6 +257,9 @@ def save_state(target: FsPath, policy: Any, normalizer: NormalizerStats | None,
            "action_space": {"low": act.low.tolist(), "high": act.high.tolist()},
            "policy_kwargs": dict(policy_kwargs), "normalizer": normalizer is not None,
            "files": {f: _sha256(tmp / f) for f in files}, **(extra or {})}
+    if observation_names is not None:
+        doc["observation_names"] = list(observation_names)
+    doc[SELF_DIGEST] = state_digest(doc)
     (tmp / STATE_FILE).write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
     old = target.with_name(f".{target.name}.old-{os.getpid()}")
     if target.exists():
@@ -276,13 +307,18 @@ def is_state(path: FsPath) -> bool:
     return (path / STATE_FILE).is_file()
 
 
-def _read_doc(path: FsPath, what: str) -> Any:
+def read_json(path: FsPath, what: str) -> Any:
+    """A JSON file of a run folder; RunFolderError naming ``what`` and the file when it is
+    missing, unreadable, not JSON, nested too deeply or holds an integer beyond Python's
+    digit limit."""
     try:
         return json.loads(path.read_text())
     except FileNotFoundError:
         raise RunFolderError(f"{what} {str(path)!r} is missing") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise RunFolderError(f"{what} {str(path)!r} is not readable JSON ({err})") from None
+    except (OSError, ValueError, RecursionError) as err:  # JSONDecodeError is a ValueError
+        text = str(err).splitlines()[0][:100] if str(err) else type(err).__name__
+        raise RunFolderError(f"{what} {str(path)!r} is not readable JSON ({text})") from None
+
 
 
 def _space(meta: Mapping[str, Any], key: str, where: str) -> tuple[np.ndarray, np.ndarray]:
@@ -303,7 +339,7 @@ def _space(meta: Mapping[str, Any], key: str, where: str) -> tuple[np.ndarray, n
 def read_meta(path: FsPath) -> dict[str, Any]:
     """``state.json`` of a state directory, checked (no weights loaded)."""
     where = str(path / STATE_FILE)
-    meta = _read_doc(path / STATE_FILE, "state file")
+    meta = read_json(path / STATE_FILE, "state file")
     if not isinstance(meta, dict):
         raise RunFolderError(f"{where} must hold a JSON object")
     if meta.get("format") != FORMAT:
@@ -329,7 +365,21 @@ def read_meta(path: FsPath) -> dict[str, Any]:
             meta["normalizer"] != (NORMALIZER_FILE in meta["files"]):
         raise RunFolderError(f"{where}: 'normalizer' must be true exactly when 'files' lists "
                              f"{NORMALIZER_FILE}")
+    names = meta.get("observation_names")
+    if names is not None and (not isinstance(names, list)
+                              or not all(isinstance(n, str) for n in names)):
+        raise RunFolderError(f"{where}: observation_names must be a list of names")
     return meta
+
+
+def check_self_digest(path: FsPath, meta: Mapping[str, Any]) -> None:
+    """Refuse a state.json whose entries differ from its :data:`SELF_DIGEST` (an edit:
+    a residual spec, an observation layout, a step count). A state without the entry
+    predates it and passes."""
+    if SELF_DIGEST in meta and meta[SELF_DIGEST] != state_digest(meta):
+        raise RunFolderError(f"{str(path / STATE_FILE)!r} has been edited: its entries differ "
+                             f"from its {SELF_DIGEST}; a state is written whole by coordpf "
+                             "train (retrain or restore the file)")
 
 
 def _torch_load(path: FsPath) -> dict[str, Any]:
@@ -366,7 +416,7 @@ def read_state(path: FsPath, optimizer: bool = False) -> LoadedState:
     normalizer = None
     if meta["normalizer"]:
         normalizer = NormalizerStats.from_json(
-            _read_doc(path / NORMALIZER_FILE, "normaliser file"), obs_dim,
+            read_json(path / NORMALIZER_FILE, "normaliser file"), obs_dim,
             str(path / NORMALIZER_FILE))
     opt = None
     if optimizer:
@@ -374,7 +424,9 @@ def read_state(path: FsPath, optimizer: bool = False) -> LoadedState:
             raise RunFolderError(f"{str(path)!r} holds no optimizer state (not a training "
                                  "state)")
         opt = _torch_load(path / OPTIMIZER_FILE)
-    return LoadedState(path, meta, _torch_load(path / WEIGHTS_FILE), normalizer, opt)
+    weights = _torch_load(path / WEIGHTS_FILE)
+    check_self_digest(path, meta)
+    return LoadedState(path, meta, weights, normalizer, opt)
 
 
 def build_policy(meta: Mapping[str, Any], weights: Mapping[str, Any], where: str) -> Any:
@@ -479,11 +531,13 @@ def policy_kwargs_of(model: Any) -> dict[str, Any]:
 
 def save_model_state(target: FsPath, model: Any, normalizer: Any, *, optimizer: bool,
                      extra: Mapping[str, Any] | None = None,
-                     residual: Mapping[str, Any] | None = None) -> FsPath:
+                     residual: Mapping[str, Any] | None = None,
+                     observation_names: Sequence[str] | None = None) -> FsPath:
     """:func:`save_state` of a live SB3 PPO or SAC model and its VecNormalize (or None).
 
     ``optimizer``: a training state (the algorithm's optimiser state and training
-    fields, :mod:`agents.algorithms`); ``residual``: the run's residual spec as JSON.
+    fields, :mod:`agents.algorithms`); ``residual``: the run's residual spec as JSON;
+    ``observation_names``: the layout the model reads.
     """
     from agents.algorithms import algorithm_of
 
@@ -493,4 +547,5 @@ def save_model_state(target: FsPath, model: Any, normalizer: Any, *, optimizer: 
     return save_state(target, model.policy, stats, int(model.num_timesteps),
                       policy_kwargs_of(model),
                       optimizer=algo.optimizer_state(model) if optimizer else None,
-                      extra=fields, algorithm=algo.name, residual=residual)
+                      extra=fields, algorithm=algo.name, residual=residual,
+                      observation_names=observation_names)

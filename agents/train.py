@@ -28,9 +28,12 @@ and keeps the best model by formation error (not by reward). The run folder
 
 Every state is written atomically (a temporary directory renamed into place).
 Configuration: ``agents/configs/default.json``, overlaid by
-``agents/configs/<scenario>.json`` when it exists, by ``agents/configs/algo/<algorithm>.json``
-when it exists (SAC's slot count), by ``--config FILE``, by ``--set key.sub=value``
-(JSON values) and by the explicit flags, in that order; ``ppo.*`` / ``sac.*`` keys are
+``agents/configs/<scenario>.json`` for the presets of :data:`PRESET_CONFIGS`, by
+``agents/configs/algo/<algorithm>.json`` (the budget: PPO 2,000,000 agent-steps, SAC
+100,000 with 8 worlds per scenario), by ``--config FILE``, by ``--set key.sub=value``
+(JSON values) and by the explicit flags, in that order. A ``--set`` key may not also be
+given by its flag, and neither ``--config`` nor ``--set`` may hold the other
+algorithm's section; ``ppo.*`` / ``sac.*`` keys are
 checked against the SB3 class's parameters and value rules, and ``*.policy_kwargs.*``
 against its policy's, before anything is written.
 ``--out`` must be empty or new, unless ``--overwrite`` (replace a run folder) or
@@ -48,6 +51,7 @@ import argparse
 import copy
 import dataclasses
 import json
+import math
 import platform
 import re
 import sys
@@ -86,6 +90,7 @@ from coordpf_env.commandline import (
     run_command,
 )
 from coordpf_env.conditions import conditions_from_dict
+from coordpf_env.observation import observation_extras, observation_names
 from coordpf_env.scenario import (
     SCENARIOS,
     FixedStart,
@@ -95,8 +100,15 @@ from coordpf_env.scenario import (
     get_scenario,
     scenario_dict,
 )
+from coordpf_env.task import ACTION_DIM
+from coordpf_env.validate import WORLDS_MAX
 
 CONFIG_DIR = FsPath(__file__).with_name("configs")
+#: presets with a config overlay of their own (``configs/<preset>.json``); the others
+#: train on the defaults. Every file named here and in :data:`ALGO_CONFIG_DIR` ships
+#: with the package: a missing one is an error naming it, never a silent default.
+PRESET_CONFIGS = ("circle", "figure_eight", "fleet5", "line", "paper", "racetrack", "sine",
+                  "waypoints")
 EVAL_LOG = "eval_log.jsonl"
 #: config keys under which new keys may be added (keyword arguments passed through)
 OPEN_SECTIONS = ("ppo", "ppo.policy_kwargs", "sac", "sac.policy_kwargs")
@@ -119,17 +131,37 @@ def _merge(base: dict[str, Any], over: Mapping[str, Any], where: str = "") -> di
 
 
 def _read_json(path: FsPath) -> dict[str, Any]:
+    if path.is_relative_to(CONFIG_DIR) and not path.is_file():
+        raise ValueError(f"config file {str(path)!r} is missing: the installed coordpf lacks "
+                         "part of its package data (reinstall it)")
     try:
         data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"config file {str(path)!r} is not readable JSON: {err}") from err
+    except (OSError, ValueError, RecursionError) as err:
+        raise ValueError(f"config file {str(path)!r} is not readable JSON: "
+                         f"{str(err).splitlines()[0][:120]}") from None
     if not isinstance(data, dict):
         raise ValueError(f"config file {str(path)!r} must hold a JSON object")
     return data
 
 
+def _non_finite(value: Any) -> bool:
+    """Whether a JSON value holds a NaN or an infinity (JSON itself has neither)."""
+    if isinstance(value, float):
+        return not math.isfinite(value)
+    if isinstance(value, list):
+        return any(_non_finite(v) for v in value)
+    if isinstance(value, dict):
+        return any(_non_finite(v) for v in value.values())
+    return False
+
+
 def parse_set(item: str) -> dict[str, Any]:
-    """``"a.b=1"`` -> ``{"a": {"b": 1}}`` (the value parsed as JSON, else a string)."""
+    """``"a.b=1"`` -> ``{"a": {"b": 1}}`` (the value parsed as JSON, else a string).
+
+    Raises:
+        ValueError: no ``key=``, a malformed key, or a value that is a NaN or an infinity,
+            nested too deeply or an integer beyond Python's digit limit (naming the key).
+    """
     key, sep, text = item.partition("=")
     if not sep or not key or not re.fullmatch(r"[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*", key):
         raise ValueError(f"--set expects key.sub=value, got {item!r}")
@@ -137,6 +169,12 @@ def parse_set(item: str) -> dict[str, Any]:
         value: Any = json.loads(text)
     except json.JSONDecodeError:
         value = text
+    except (ValueError, RecursionError) as err:  # nesting depth, integer digit limit
+        raise ValueError(f"--set {key}: the value is not a usable JSON value "
+                         f"({type(err).__name__}: {str(err).splitlines()[0][:80]})") from None
+    if _non_finite(value):
+        raise ValueError(f"--set {key}={text}: must be a finite number (config files are "
+                         "JSON, which has no NaN or infinity)")
     out: dict[str, Any] = {}
     node = out
     parts = key.split(".")
@@ -144,6 +182,33 @@ def parse_set(item: str) -> dict[str, Any]:
         node = node.setdefault(p, {})
     node[parts[-1]] = value
     return out
+
+
+def _check_user_layer(where: str, over: Mapping[str, Any], algorithm: str | None,
+                      flags: Mapping[str, Any]) -> None:
+    """Refuse what a ``--config`` file or a ``--set`` would otherwise see ignored: another
+    algorithm's section, a different algorithm than the command's, and (``--set`` only) a
+    key that an explicit flag of the same command also sets."""
+    if algorithm is None:
+        return
+    for other in SB3_ALGORITHMS:
+        if other != algorithm and other in over:
+            raise ValueError(f"{where}: section {other!r} configures coordpf train {other}; "
+                             f"this is coordpf train {algorithm} (its section is "
+                             f"{algorithm!r})")
+    if "algorithm" in over and over["algorithm"] != algorithm:
+        raise ValueError(f"{where}: algorithm {over['algorithm']!r} differs from the "
+                         f"command's, coordpf train {algorithm}")
+    if where.startswith("--set"):
+        for key in sorted(set(over) & {k for k, v in flags.items() if v is not None}):
+            if key != "algorithm":
+                flag = f"--{key.replace('_', '-')}"
+                raise ValueError(f"{where}: {key} is also given by {flag} "
+                                 f"{_shown(flags[key])}; give it once")
+
+
+def _shown(value: Any) -> str:
+    return ",".join(map(str, value)) if isinstance(value, list) else str(value)
 
 
 def load_config(scenario: str | None = None, config_file: str | FsPath | None = None,
@@ -162,20 +227,19 @@ def load_config(scenario: str | None = None, config_file: str | FsPath | None = 
     name = scenario if scenario is not None else cfg["scenario"]
     if not isinstance(name, str) or name not in SCENARIOS:
         raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {name!r}")
-    preset_file = CONFIG_DIR / f"{name}.json"
-    if preset_file.is_file():
-        cfg = _merge(cfg, _read_json(preset_file))
+    if name in PRESET_CONFIGS:
+        cfg = _merge(cfg, _read_json(CONFIG_DIR / f"{name}.json"))
     cfg["scenario"] = name
     algorithm = flags.get("algorithm")
     if algorithm is not None:
         get_algorithm(algorithm)
-        algo_file = ALGO_CONFIG_DIR / f"{algorithm}.json"
-        if algo_file.is_file():
-            cfg = _merge(cfg, _read_json(algo_file))
-    if config_file is not None:
-        cfg = _merge(cfg, _read_json(FsPath(config_file)))
-    for item in sets:
-        cfg = _merge(cfg, parse_set(item))
+        cfg = _merge(cfg, _read_json(ALGO_CONFIG_DIR / f"{algorithm}.json"))
+    user = [] if config_file is None else [(f"--config {config_file}",
+                                             _read_json(FsPath(config_file)))]
+    user += [(f"--set {item}", parse_set(item)) for item in sets]
+    for where, over in user:
+        _check_user_layer(where, over, algorithm, flags)
+        cfg = _merge(cfg, over)
     cfg = _merge(cfg, {k: v for k, v in flags.items() if v is not None})
     check_config(cfg)
     spec = ResidualSpec.from_json(cfg["residual"])  # the scale written out explicitly
@@ -189,15 +253,41 @@ def _check_int(cfg: Mapping[str, Any], key: str, lo: int, where: str = "") -> No
         raise ValueError(f"config {where}{key} must be an integer >= {lo}, got {v!r}")
 
 
+#: torch devices a config may name: ``cpu``, ``cuda``, ``cuda:<index>``, ``mps``, ``auto``
+DEVICE_PATTERN = r"cpu|cuda(:\d+)?|mps|auto"
+#: training seeds lie below this: SB3 seeds numpy and torch with it (2**32 - 1 at most),
+#: and evaluation seeds (benchmarks.cases.EVAL_SEED_MIN = 2**32) lie above
+SEED_LIMIT = 2**32
+
+
 def check_config(cfg: Mapping[str, Any]) -> None:
     """Raise ValueError naming the first invalid entry."""
     for key, lo in (("timesteps", 1), ("seed", 0), ("n_worlds", 1), ("torch_threads", 1),
                     ("checkpoint_freq", 0)):
         _check_int(cfg, key, lo)
+    if cfg["seed"] >= SEED_LIMIT:
+        raise ValueError(f"config seed (--seed) must be below 2**32 = {SEED_LIMIT} (SB3 seeds "
+                         f"numpy and torch with it), got {cfg['seed']!r}")
+    if cfg["n_worlds"] > WORLDS_MAX:
+        raise ValueError(f"config n_worlds (--n-worlds) must be an integer in [1, {WORLDS_MAX}] "
+                         f"(worlds per curriculum entry), got {cfg['n_worlds']!r}")
     for key, lo in (("freq", 0), ("episodes", 1), ("seed", 0)):
         _check_int(cfg["eval"], key, lo, "eval.")
     get_algorithm(cfg["algorithm"])
-    if ResidualSpec.from_json(cfg["residual"]) is not None and cfg["minimal_obs"]:
+    device = cfg["device"]
+    if not isinstance(device, str) or not re.fullmatch(DEVICE_PATTERN, device):
+        raise ValueError(f"config device must be one of cpu, cuda, cuda:<index>, mps, auto; "
+                         f"got {device!r}")
+    spec = ResidualSpec.from_json(cfg["residual"])
+    if spec is None and isinstance(cfg["residual"], Mapping):
+        default = _read_json(CONFIG_DIR / "default.json")["residual"]
+        changed = sorted(k for k, v in cfg["residual"].items()
+                         if k != "policy" and v != default.get(k, v))
+        if changed:
+            raise ValueError(f"config residual.{changed[0]} = "
+                             f"{cfg['residual'][changed[0]]!r} has no effect without a "
+                             "residual: set residual.policy (--residual lyapunov) too")
+    if spec is not None and cfg["minimal_obs"]:
         raise ValueError("config residual needs the full observation (the reference reads "
                          "v, kappa, v_d, ...); minimal_obs must be false")
     shaping = check_shaping(cfg["shaping"])
@@ -208,16 +298,76 @@ def check_config(cfg: Mapping[str, Any]) -> None:
     for key in ("progress_bar", "tensorboard", "minimal_obs", "stagger"):
         if not isinstance(cfg[key], bool):
             raise ValueError(f"config {key} must be true or false, got {cfg[key]!r}")
-    if cfg["out"] is not None and not isinstance(cfg["out"], str):
-        raise ValueError(f"config out must be a directory path, got {cfg['out']!r}")
-    for entry in training_entries(cfg):
-        scenario_from_entry(entry)
+    if cfg["out"] is not None and (not isinstance(cfg["out"], str) or not cfg["out"]):
+        raise ValueError(f"config out (--out) must be a directory path, got {cfg['out']!r}")
+    entries = training_entries(cfg)
+    scenarios = [scenario_from_entry(entry) for entry in entries]
     if cfg["eval"]["select_by"] not in SELECT_BY:
         raise ValueError(f"config eval.select_by must be one of {sorted(SELECT_BY)}, got "
                          f"{cfg['eval']['select_by']!r}")
-    for entry in cfg["eval"]["scenarios"] or []:
-        scenario_from_entry(entry)
+    evals = cfg["eval"]["scenarios"] or []
+    check_one_layout([*entries, *evals], [*scenarios, *map(scenario_from_entry, evals)],
+                     cfg["minimal_obs"])
     termination_penalty(cfg)
+    check_memory(cfg, scenarios)
+
+
+def check_one_layout(entries: Sequence[Any], scenarios: Sequence[Scenario],
+                     minimal: bool) -> None:
+    """Every training and evaluation scenario of a run shares one observation layout
+    (the column names, not only their count): one policy reads them all."""
+    first = observation_names(scenarios[0], minimal)
+    for entry, sc in zip(entries[1:], scenarios[1:], strict=True):
+        if observation_names(sc, minimal) != first:
+            raise ValueError(
+                f"config curriculum / eval.scenarios mix observation layouts: "
+                f"{_entry_name(entries[0])!r} observes {_layout(scenarios[0], minimal)} but "
+                f"{_entry_name(entry)!r} observes {_layout(sc, minimal)}; one run trains one "
+                "layout (one vehicle model, the same condition extras)")
+
+
+def layout_of(cfg: Mapping[str, Any]) -> tuple[str, ...]:
+    """The observation layout (column names) a config's policy reads
+    (:func:`check_one_layout`: every training scenario has it)."""
+    return observation_names(scenario_from_entry(training_entries(cfg)[0]), cfg["minimal_obs"])
+
+
+def _layout(scenario: Scenario, minimal: bool) -> str:
+    extras = observation_extras(scenario)
+    base = "the minimal fields" if minimal else "the base fields"
+    return f"{base} + [{', '.join(extras)}]" if extras else f"{base} only"
+
+
+def check_memory(cfg: Mapping[str, Any], scenarios: Sequence[Scenario]) -> None:
+    """Refuse a buffer (PPO's rollout, SAC's replay) larger than this machine's memory,
+    before anything is allocated (ValueError naming the key that sizes it)."""
+    algo = get_algorithm(cfg["algorithm"])
+    kwargs = cfg[algo.name]
+    if not isinstance(kwargs, Mapping):
+        return  # check_kwargs names the bad section
+    key = algo.buffer_key
+    size = kwargs.get(key)
+    if size is not None and (isinstance(size, bool) or not isinstance(size, int)):
+        return  # not an integer: check_kwargs names it
+    slots = cfg["n_worlds"] * sum(sc.n_vehicles for sc in scenarios)
+    obs_dim = len(observation_names(scenarios[0], cfg["minimal_obs"]))
+    need = 4 * algo.buffer_floats(kwargs, slots, obs_dim, ACTION_DIM)  # float32
+    have = physical_memory()
+    if have is not None and need > have:
+        raise ValueError(f"config {algo.name}.{key} = {kwargs.get(key)!r}: the {algo.buffer_text} "
+                         f"of {slots:,} slots would take {need / 2**30:,.3g} GiB, more than this "
+                         f"machine's memory ({have / 2**30:.3g} GiB); lower {algo.name}.{key} "
+                         "or n_worlds")
+
+
+def physical_memory() -> int | None:
+    """This machine's physical memory [bytes] (None where the OS does not say)."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
 
 
 def training_entries(cfg: Mapping[str, Any]) -> list[Any]:
@@ -413,7 +563,7 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
             if score < self.best:
                 self.best = score
                 save_model_state(run / BEST_DIR, self.model, norm, optimizer=False,
-                                 residual=cfg["residual"],
+                                 residual=cfg["residual"], observation_names=layout_of(cfg),
                                  extra={"eval_formation_rms": mean["formation_rms"],
                                         "eval_score": score, "selected_by": select_by})
             if np.isfinite(self.best):
@@ -439,8 +589,8 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
     return FormationEvalCallback()
 
 
-def _make_checkpoint_callback(run: FsPath, freq: int,
-                              residual: Mapping[str, Any] | None) -> Any:
+def _make_checkpoint_callback(run: FsPath, freq: int, residual: Mapping[str, Any] | None,
+                              names: Sequence[str]) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Checkpoints(BaseCallback):
@@ -460,7 +610,7 @@ def _make_checkpoint_callback(run: FsPath, freq: int,
             if n >= self.next_at:
                 save_model_state(run / CHECKPOINT_DIR / f"step_{n}", self.model,
                                  self.model.get_vec_normalize_env(), optimizer=True,
-                                 residual=residual)
+                                 residual=residual, observation_names=names)
                 while self.next_at <= n:
                     self.next_at += freq
 
@@ -678,6 +828,8 @@ def train(config: Mapping[str, Any], resume: bool = False,
             log(note)
     iteration = algo.iteration_steps(model)
     total = rollout_total(start, cfg["timesteps"], iteration)
+    log(f"coordpf train: {algo.name} to {cfg['timesteps']:,} agent-steps (timesteps: "
+        f"--timesteps, else configs/algo/{algo.name}.json)")
     if total != max(start, cfg["timesteps"]):
         log(f"coordpf train: --timesteps {cfg['timesteps']:,} rounds up to {total:,} "
             f"({algo.iteration_text(model)})")
@@ -708,12 +860,13 @@ def train(config: Mapping[str, Any], resume: bool = False,
                                      cfg["eval"]["at_start"] and not resume)]
     if cfg["checkpoint_freq"] > 0:
         callbacks.append(_make_checkpoint_callback(run, cfg["checkpoint_freq"],
-                                                   cfg["residual"]))
+                                                   cfg["residual"], layout_of(cfg)))
     remaining = cfg["timesteps"] - start
     if remaining > 0:
         model.learn(remaining, callback=CallbackList(callbacks), progress_bar=cfg["progress_bar"],
                     reset_num_timesteps=state is None, tb_log_name=algo.name.upper())
-    save_model_state(run / MODEL_DIR, model, env, optimizer=True, residual=cfg["residual"])
+    save_model_state(run / MODEL_DIR, model, env, optimizer=True, residual=cfg["residual"],
+                     observation_names=layout_of(cfg))
     env.close()
     return run
 

@@ -68,7 +68,7 @@ from agents.policies import (
     fit_layout,
     load_for,
     load_policy,
-    needs_rl,
+    needed_modules,
     resolve_spec,
 )
 from benchmarks import stats
@@ -86,6 +86,7 @@ from benchmarks.report import aggregate, write_cases_csv, write_markdown
 from coordpf_env.commandline import (
     CommandParser,
     check_output_dir,
+    check_ray_address,
     require,
     run_command,
     wants_debug,
@@ -433,7 +434,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--floors", action="store_true", help="add the zero and random floors")
     p.add_argument("--reference", default=REFERENCE,
                    help="label of the reference policy (default lyapunov)")
-    p.add_argument("--out", type=FsPath, default=FsPath("bench_out"), help="results folder")
+    p.add_argument("--out", type=FsPath, default=None,
+                   help="results folder (default: bench_out for the full suite of the latest "
+                        "version, bench_out_<suite>[_<version>] otherwise, so no run "
+                        "replaces another's results)")
     p.add_argument("--workers", type=positive_int("--workers"), default=os.cpu_count() or 1,
                    help="worker processes (default: all cores)")
     p.add_argument("--seed", type=_nonneg_int, default=MASTER_SEED,
@@ -455,6 +459,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def default_out(suite: str, version: str) -> FsPath:
+    """The results folder of a run without ``--out``: one per suite and version."""
+    name = "bench_out" + ("" if suite == "full" else f"_{suite}")
+    return FsPath(name + ("" if version == SUITE_VERSION else f"_{version}"))
+
+
 def parse_args(argv: Sequence[str]) -> BenchConfig:
     """Command line -> :class:`BenchConfig` (argparse exits with status 2 on bad input)."""
     parser = build_parser()
@@ -466,18 +476,25 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
     if a.floors:
         specs += [f for f in FLOORS if f not in specs]
     loaded: list[str] = []
+    if a.out is None:
+        a.out = default_out(a.suite, a.suite_version)
     try:
         check_output_dir(a.out)
         if not a.no_figures:
             require(("matplotlib",), "the figures (or pass --no-figures)")
         entries = [parse_policy(s) for s in specs]
         runs = [r for e in entries for r in e.runs]
-        trained = [r for r in runs if needs_rl(r)]
-        if trained:
-            require(("torch", "stable_baselines3"),
-                    f"policy {trained[0]!r}" + ("" if list(a.policy) else " (a default; "
-                                                "choose others with --policy)"))
-        scen = tuple(s.strip() for s in a.scenarios.split(",")) if a.scenarios else None
+        for r in runs:
+            require(needed_modules(r), f"policy {r!r}" + (
+                "" if list(a.policy) else " (a default; choose others with --policy)"))
+        scen = None
+        if a.scenarios is not None:
+            scen = tuple(s.strip() for s in a.scenarios.split(",") if s.strip())
+            if not scen:
+                raise ValueError(f"--scenarios must name at least one scenario, got "
+                                 f"{a.scenarios!r}")
+        if a.ray is not None:
+            check_ray_address(a.ray, "--ray")
         for r in runs:
             if a.suite == "dynamics":  # every policy must act on every vehicle model (S9)
                 suite = build_suite("dynamics", a.seed, 1, scen, a.suite_version)

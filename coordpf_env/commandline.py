@@ -19,10 +19,10 @@ from typing import Any, NoReturn
 
 #: extra -> the modules it provides (pyproject.toml [project.optional-dependencies])
 EXTRAS = {"rl": ("torch", "stable_baselines3"), "plot": ("matplotlib",),
-          "tensorboard": ("tensorboard",), "progress": ("tqdm", "rich")}
+          "tensorboard": ("tensorboard",), "progress": ("tqdm", "rich"), "ray": ("ray",)}
 #: which ``pip install`` brings a module (tensorboard, tqdm and rich come with [rl])
 INSTALL = {"torch": "rl", "stable_baselines3": "rl", "tensorboard": "rl", "tqdm": "rl",
-           "rich": "rl", "matplotlib": "plot"}
+           "rich": "rl", "matplotlib": "plot", "ray": "ray"}
 
 
 class UsageError(ValueError):
@@ -127,3 +127,32 @@ def check_output_file(path: str | os.PathLike[str], option: str) -> FsPath:
     if p.exists() and not os.access(p, os.W_OK):
         raise UsageError(f"{option} {str(p)!r} is not writable")
     return p
+
+
+#: seconds a Ray address HOST:PORT has to accept a TCP connection before it is refused
+CONNECT_TIMEOUT_S = 10.0
+
+
+def check_ray_address(address: str, option: str,
+                      timeout: float = CONNECT_TIMEOUT_S) -> str:
+    """Check that a Ray cluster address ``HOST:PORT`` (or ``ray://HOST:PORT``) accepts a
+    TCP connection within ``timeout`` seconds, so that a wrong address is a one-line
+    error instead of Ray's minutes of retries; ``local`` and ``auto`` pass unchecked.
+
+    Raises:
+        UsageError: naming the option, the address and why it cannot be used.
+    """
+    import socket
+
+    if address in ("local", "auto"):
+        return address
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError(f"{option} must be local, auto or HOST:PORT (a Ray cluster's "
+                         f"address, e.g. 10.0.0.1:6379), got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise UsageError(f"{option} {address!r}: no Ray cluster answers there within "
+                         f"{timeout:g} s ({err.strerror or err})") from None
+    return address

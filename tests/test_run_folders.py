@@ -24,6 +24,7 @@ from agents import run_folder as rf  # noqa: E402
 from agents.policies import PRETRAINED, PPOPolicy, load_policy  # noqa: E402
 from agents.vec_env import CoordPFVecEnv  # noqa: E402
 from coordpf import cli  # noqa: E402
+from coordpf_env.observation import observation_names  # noqa: E402
 from coordpf_env.scenario import get_scenario  # noqa: E402
 
 LEGACY = Path(__file__).with_name("data") / "ppo_v0_legacy"
@@ -55,7 +56,8 @@ def template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     model, env = _model()
     model.num_timesteps = 96
     rf.save_model_state(run / rf.BEST_DIR, model, env, optimizer=False,
-                        extra={"eval_formation_rms": 1.5})
+                        extra={"eval_formation_rms": 1.5},
+                        observation_names=observation_names(get_scenario("line")))
     model.num_timesteps = 160
     rf.save_model_state(run / rf.MODEL_DIR, model, env, optimizer=True)
     rf.save_model_state(run / rf.CHECKPOINT_DIR / "step_128", model, env, optimizer=True)
@@ -153,19 +155,24 @@ def test_convert_legacy_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 
 # --------------------------------------------------------------------------- damage catalogue
 def _rehash(state: Path) -> None:
-    """Update state.json's sha256 entries (so deeper checks than the hash are exercised)."""
+    """Update state.json's sha256 entries and its own digest (so deeper checks than the
+    hashes are exercised)."""
     meta = json.loads((state / rf.STATE_FILE).read_text())
     meta["files"] = {f: hashlib.sha256((state / f).read_bytes()).hexdigest()
                      for f in meta["files"] if (state / f).is_file()} | {
         f: "0" * 64 for f in meta["files"] if not (state / f).is_file()}
+    meta[rf.SELF_DIGEST] = rf.state_digest(meta)
     (state / rf.STATE_FILE).write_text(json.dumps(meta))
 
 
-def _edit_meta(edit: Callable[[dict], None]) -> Callable[[Path], None]:
+def _edit_meta(edit: Callable[[dict], None], redigest: bool = True) -> Callable[[Path], None]:
+    """Edit best/state.json; ``redigest``: update its own digest too (deeper checks)."""
     def damage(run: Path) -> None:
         f = run / "best" / rf.STATE_FILE
         meta = json.loads(f.read_text())
         edit(meta)
+        if redigest:
+            meta[rf.SELF_DIGEST] = rf.state_digest(meta)
         f.write_text(json.dumps(meta))
     return damage
 
@@ -264,6 +271,21 @@ CATALOGUE: list[tuple[str, Callable[[Path], None], list[str], str, str]] = [
     ("state.json normaliser flag contradicts files", _edit_meta(
         lambda m: m.update(normalizer=False)), [], ERROR, "normalizer"),
     ("state.json missing", _unlink(rf.STATE_FILE), [], FINE, ""),  # best/ absent: model/ used
+    ("state.json step count edited", _edit_meta(lambda m: m.update(num_timesteps=7), False),
+     [], ERROR, "has been edited"),
+    ("state.json layout edited", _edit_meta(
+        lambda m: m["observation_names"].__setitem__(9, "aoi"), False), [], ERROR,
+     "has been edited"),
+    ("state.json layout of another scenario", _edit_meta(
+        lambda m: m["observation_names"].__setitem__(9, "aoi")), [], ERROR,
+     "column 9 is 'aoi' for the model, 'v_d_dot' in the scenario"),
+    ("state.json huge integer", _write(rf.STATE_FILE, b'{"num_timesteps": ' + b"9" * 5000
+                                       + b"}"), [], ERROR, "not readable JSON"),
+    ("state.json nested too deeply", _write(rf.STATE_FILE, b"[" * 100_000 + b"]" * 100_000),
+     [], ERROR, "not readable JSON"),
+    ("normaliser zero variance without epsilon", _edit_norm(lambda d: (
+        d["obs_rms"].update(var=[0.0] * 10), d.update(epsilon=0.0))), [], ERROR,
+     "epsilon must be > 0"),
     ("normaliser truncated", _truncate(rf.NORMALIZER_FILE), [], ERROR, "damaged"),
     ("normaliser truncated, hash updated", _truncate(rf.NORMALIZER_FILE, True), [], ERROR,
      "not readable JSON"),
