@@ -228,13 +228,13 @@ class ShearCurrent(Current):
 class VortexCurrent(Current):
     """A steady Lamb-Oseen vortex about ``center``: tangential speed
     u(r) = peak * (1 + 1/(2a)) (rc / r) (1 - exp(-a r^2 / rc^2)), a = 1.25643, which
-    peaks at ``peak_speed`` [m/s] at r = ``core_radius`` rc [m]; counter-clockwise
-    unless ``clockwise``."""
+    peaks at ``peak_speed`` [m/s] at r = ``core_radius`` rc [m] (in [0.1, 1e4] m, the
+    range of path sizes); counter-clockwise unless ``clockwise``."""
 
     peak_speed: float = field(default=0.0, metadata=spec(_NONNEG_SPEED))
     center: tuple[float, float] = field(default=(0.0, 0.0), metadata=spec(_POINT))
     core_radius: float = field(default=10.0, metadata=spec(
-        Number(0.0, V.OFFSET_MAX, lo_open=True, unit="m")))
+        Number(V.SIZE_MIN, V.OFFSET_MAX, unit="m")))
     clockwise: bool = field(default=False, metadata=spec(V.Flag()))
 
     #: alpha of the Lamb-Oseen profile: r = rc maximises (1 - exp(-alpha r^2/rc^2)) / r
@@ -304,6 +304,10 @@ class Actuation:
         return self.time_constant > 0.0 or self.rate_max is not None
 
 
+#: Most packets a link's queue may hold in flight (latency / max(period, dt) + 2)
+LINK_IN_FLIGHT_MAX = 10_000
+
+
 @dataclass(frozen=True)
 class Link:
     """S8d: the channel that carries the leader's sigma_1 to each follower.
@@ -334,6 +338,23 @@ class Link:
                              f"must be >= loss / (1 - loss) = {self.loss / (1 - self.loss):.4g} "
                              f"packets for loss = {self.loss} (the bad state cannot be entered "
                              "more often than every packet)")
+
+    def in_flight(self, dt: float) -> int:
+        """Packet slots a link's queue needs at control period ``dt``: packets in flight at
+        most, ceil(latency / gap) + 1 with gap = max(period, dt), and one spare."""
+        gap = max(self.period, dt)
+        return int(math.ceil(self.latency / gap + 1e-9)) + 2
+
+    def check_step(self, dt: float) -> None:
+        """Raise ValueError unless the queue at control period ``dt`` holds at most
+        :data:`LINK_IN_FLIGHT_MAX` packets (its arrays are per world and vehicle)."""
+        n = self.in_flight(dt)
+        if n > LINK_IN_FLIGHT_MAX:
+            gap = max(self.period, dt)
+            raise V.fail("Link.latency", self.latency,
+                         f"keeps {n} packets in flight per link (one every max(period, dt) "
+                         f"= {gap:g} s), more than {LINK_IN_FLIGHT_MAX}: latency must be <= "
+                         f"{(LINK_IN_FLIGHT_MAX - 3) * gap:g} s, or the period longer")
 
     @property
     def transitions(self) -> tuple[float, float]:

@@ -38,7 +38,7 @@ from coordpf_env.realised import Aux, Measurement, RealisedConditions
 from coordpf_env.reward import SCALES, TERMS, max_penalty
 from coordpf_env.scenario import FixedStart, RandomStart, Scenario
 from coordpf_env.speed import ConstantSpeed
-from coordpf_env.validate import WORLDS_MAX, Integer, check
+from coordpf_env.validate import WORLDS_MAX, Integer, check, check_finite
 from coordpf_env.vehicles import AUV3DOF, Kinematic
 
 X, Y, PSI, V, SIGMA = range(5)  # rows of FleetState.q
@@ -607,5 +607,6 @@ class FleetCore:
         """Physical (a, r) (or a dynamic model's force, torque) -> normalised action (..., 2),
         clipped to [-1, 1]."""
         a_max, r_max = self.input_max
-        return np.clip(np.stack([np.asarray(accel) / a_max,
-                                 np.asarray(yaw_rate) / r_max], axis=-1), -1.0, 1.0)
+        accel = check_finite("action_from_command accel", accel)
+        yaw_rate = check_finite("action_from_command yaw_rate", yaw_rate)
+        return np.clip(np.stack([accel / a_max, yaw_rate / r_max], axis=-1), -1.0, 1.0)

@@ -31,6 +31,7 @@ from coordpf_env.validate import (
     Flag,
     Integer,
     check,
+    check_options,
     check_seed,
     fail,
 )
@@ -178,7 +179,8 @@ class CoordPFParallelEnv(WorldView, ParallelEnv):
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         """Start an episode. ``seed`` (None or an int >= 0) re-seeds the env's one generator;
-        ``options`` is unused."""
+        ``options`` (None or a dict) is unused."""
+        check_options(options)
         seed = check_seed(seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)

@@ -36,7 +36,7 @@ from coordpf_env.policy import Policy
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
 from coordpf_env.scenario import Scenario
 from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
-from coordpf_env.validate import Integer, check, check_seed
+from coordpf_env.validate import Integer, check, check_options, check_seed
 
 
 def learned_vehicle_and_others(scenario: Scenario, vehicle: Any,
@@ -150,6 +150,7 @@ class FleetEnv(_TaskView):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
+        check_options(options)
         obs = self._reset_task(seed)
         return obs[0].ravel(), self._info(self.sim_state, self.frame, None)
 
@@ -223,6 +224,7 @@ class SingleVehicleEnv(_TaskView):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
+        check_options(options)
         obs = self._reset_task(seed)
         self._others_state = None
         self._others_start[:] = True  # the others' next predict starts their episode

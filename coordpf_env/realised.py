@@ -88,9 +88,8 @@ class RealisedConditions:
         self.link = conditions.link if n_vehicles > 1 else None
         self.random = conditions.random
         if self.link is not None:
-            gap = max(self.link.period, dt)
-            #: packets in flight per link at most: ceil(latency / gap) + 1, one spare
-            self.slots = int(math.ceil(self.link.latency / gap + 1e-9)) + 2
+            #: the packet queue's slots per link (Link.in_flight)
+            self.slots = self.link.in_flight(dt)
 
     # ------------------------------------------------------------------ start
     def initial(self, rng: np.random.Generator, w: int, sigma1: FloatArray) -> Aux:

@@ -29,7 +29,7 @@ from coordpf_env.conditions import (
     Link,
     Sensing,
 )
-from coordpf_env.offset import check_offset, min_stretch
+from coordpf_env.offset import OffsetPath, check_offset, min_stretch
 from coordpf_env.paths import (
     Circle,
     Composite,
@@ -277,6 +277,9 @@ class Scenario:
                          f"must exceed the largest reference speed {v_ref_max:.4f} m/s "
                          f"(max (1 - d kappa) max(v1_d) + k_v with v1_d = {self.v1_d!r}, "
                          f"k_v = {self.k_v!r} m/s)")
+        self.vehicle.check_integrable(self.limits.v_max, self.dt, self.substeps)
+        if self.conditions is not None and self.conditions.link is not None:
+            self.conditions.link.check_step(self.dt)
         top = self.vehicle.top_speed()
         if v_ref_max >= top:
             raise V.fail(f"{type(self.vehicle).__name__}.force_max",
@@ -292,6 +295,16 @@ class Scenario:
             if any(not 0.0 <= v <= v_max for v in self.start.speeds):
                 raise V.fail("FixedStart.speeds", self.start.speeds,
                              f"must lie in [0, v_max = {v_max}] m/s")
+            for i, (d, (x, y)) in enumerate(zip(self.offsets, self.start.positions,
+                                                strict=True)):
+                own = OffsetPath(self.path, d, i)
+                foot = own.at_sigma([own.project(x, y)])
+                cross = math.hypot(x - float(foot.x[0]), y - float(foot.y[0]))
+                if cross >= self.corridor:  # the target starts at the projection: s_e = 0
+                    raise V.fail(f"FixedStart.positions[{i}]", (x, y),
+                                 f"starts {cross:.4g} m from vehicle {i}'s path (|y_e| at its "
+                                 f"projection), outside Scenario.corridor = {self.corridor} m: "
+                                 "an episode must start inside the corridor")
         else:
             if self.start.speed[1] > v_max:
                 raise V.fail("RandomStart.speed", self.start.speed,

@@ -442,6 +442,25 @@ def check_seed(seed: Any, name: str = "seed") -> int | None:
     return int(seed)
 
 
+def check_options(options: Any, name: str = "options") -> Mapping[str, Any] | None:
+    """The reset-options rule of every view: None or a mapping (gymnasium's convention;
+    the envs read no option)."""
+    if options is not None and not isinstance(options, Mapping):
+        raise fail(name, options, "must be None or a dict (gymnasium's reset options)")
+    return options
+
+
+def check_finite(where: str, value: Any) -> np.ndarray:
+    """``value`` as a float array, every entry finite (ValueError naming ``where``)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise fail(where, value, "must be a number or an array of numbers") from None
+    if not np.isfinite(arr).all():
+        raise fail(where, value, "must be finite (no NaN or infinity)")
+    return arr
+
+
 def check_sequence_of(where: str, value: Any, what: str) -> Sequence[Any]:
     """A non-empty list/tuple (not a str), for arguments such as lists of scenarios."""
     if isinstance(value, str | bytes) or not isinstance(value, Sequence) or len(value) == 0:

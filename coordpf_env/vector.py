@@ -50,7 +50,15 @@ from coordpf_env.infos import DETAIL_KEY, condition_infos, nested_terms, reward_
 from coordpf_env.policy import Policy
 from coordpf_env.scenario import Scenario
 from coordpf_env.task import ACTION_DIM, FleetTask, StepResult, check_action
-from coordpf_env.validate import WORLDS_MAX, Choice, Integer, check, check_seed, fail
+from coordpf_env.validate import (
+    WORLDS_MAX,
+    Choice,
+    Integer,
+    check,
+    check_options,
+    check_seed,
+    fail,
+)
 
 Seeds = Sequence[int | None]
 
@@ -189,6 +197,7 @@ class _TaskVectorEnv(VectorEnv):
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Restart every sub-env; ``seed``: None, an int (sub-env i gets seed + i) or a list."""
+        check_options(options)
         seeds = _vector_seeds(seed, self.num_envs)
         if isinstance(seed, int | np.integer):
             super().reset(seed=int(seed))

@@ -28,6 +28,7 @@ to the water.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
@@ -41,9 +42,11 @@ from coordpf_env.validate import Number, spec, validate_fields
 
 __all__ = [
     "AUV3DOF",
+    "RK4_STEP_MAX",
     "DynamicUnicycle",
     "Kinematic",
     "MotionBounds",
+    "Stiffness",
     "VEHICLE_NAMES",
     "VehicleModel",
     "as_vehicle",
@@ -51,6 +54,8 @@ __all__ = [
 
 #: Largest mass [kg], inertia [kg m^2], damping coefficient and input bound accepted.
 PHYSICAL_MAX = 1e6
+#: Largest motion bound (speed [m/s], yaw rate [rad/s]) a dynamic model may have
+MOTION_MAX = 1e6
 
 
 def _positive(unit: str) -> Any:
@@ -76,6 +81,55 @@ class MotionBounds(NamedTuple):
     speed_rate: float  # |u'| [m/s^2]
     sway_rate: float  # |v'| [m/s^2]
     yaw_accel: float  # |r'| [rad/s^2]
+
+
+#: RK4 is stable on x' = -lambda x for lambda h < 2.785, and on every eigenvalue of the
+#: closed left half-disc |lambda| h <= 2.5 (|R(z)| <= 0.87 there): the rule of the
+#: model's velocity dynamics, as Scenario.K1_STEP_MAX is the target law's
+RK4_STEP_MAX = 2.5
+
+
+class Stiffness(NamedTuple):
+    """The fastest rate of a model's velocity dynamics and what sets it (S9).
+
+    ``rate`` [1/s] bounds the spectral radius of the Jacobian of the velocity rates
+    everywhere inside the motion bounds: it is the Perron root of the entrywise bound of
+    |Jacobian| over the box (rho(J) <= rho(|J|) <= rho(M), Perron-Frobenius). ``term``
+    is the largest entry of M (its formula), ``term_rate`` its value, ``fields`` the
+    model fields in it (the input bounds too: they set the box); ``speed_fields`` and
+    ``yaw_fields`` set the surge and the yaw-rate bounds."""
+
+    rate: float
+    term: str
+    term_rate: float
+    fields: tuple[str, ...]
+    speed_fields: tuple[str, ...]
+    yaw_fields: tuple[str, ...]
+
+
+def _fields(model: Any, names: tuple[str, ...]) -> str:
+    return ", ".join(f"{type(model).__name__}.{n} = {getattr(model, n)!r}" for n in names)
+
+
+def _culprit(model: Any, names: tuple[str, ...]) -> str:
+    """Of ``names``, the field furthest (in log ratio) from the model's default."""
+    defaults: dict[str, float] = {f.name: float(f.default)  # type: ignore[arg-type]
+                                  for f in dataclasses.fields(model)}
+
+    def departure(name: str) -> float:
+        value, default = abs(getattr(model, name)), abs(defaults[name])
+        if value == default:
+            return 0.0
+        if value == 0.0 or default == 0.0:
+            return math.inf
+        return abs(math.log(value / default))
+
+    return max(names, key=departure)
+
+
+def _perron(m: list[list[float]]) -> float:
+    """Spectral radius of a nonnegative matrix (its Perron root)."""
+    return float(np.max(np.abs(np.linalg.eigvals(np.array(m, dtype=np.float64)))))
 
 
 class VehicleModel:
@@ -104,6 +158,44 @@ class VehicleModel:
         """Velocity bounds under any admissible input from |u(0)| <= ``start_speed`` [m/s]
         (a dynamic model's; the kinematic one is bounded by ``Scenario.limits``)."""
         raise NotImplementedError
+
+    def stiffness(self, start_speed: float) -> Stiffness | None:
+        """The fastest rate of the model's velocity dynamics inside its motion bounds
+        (None: the kinematic model has none); see :class:`Stiffness`."""
+        return None
+
+    def check_integrable(self, start_speed: float, dt: float, substeps: int) -> None:
+        """Raise ValueError unless RK4 at the sub-step h = dt / substeps can carry the model
+        (S9): ``rate h <= RK4_STEP_MAX`` for the fastest rate of :meth:`stiffness`, and
+        motion bounds of at most :data:`MOTION_MAX` (so the state, its products and the
+        float32 observation boxes stay finite; unsaturated idealisations fit below it)."""
+        stiff = self.stiffness(start_speed)
+        if stiff is None:
+            return
+        cls = type(self).__name__
+        b = self.motion_bounds(start_speed)
+        for bound, what, fields in ((b.speed, "surge speed [m/s]", stiff.speed_fields),
+                                    (b.sway, "sway speed [m/s]", stiff.speed_fields),
+                                    (b.yaw_rate, "yaw rate [rad/s]", stiff.yaw_fields)):
+            if not bound <= MOTION_MAX:  # NaN too
+                name = _culprit(self, fields)
+                raise V.fail(f"{cls}.{name}", getattr(self, name),
+                             f"gives a {what} bound of {bound:.4g} (motion_bounds), beyond "
+                             f"the largest {MOTION_MAX:g} a scenario carries; set by "
+                             f"{_fields(self, fields)}")
+        h = dt / substeps
+        if not stiff.rate * h <= RK4_STEP_MAX:
+            need = math.ceil(stiff.rate * dt / RK4_STEP_MAX)
+            hint = (f"raise Scenario.substeps to {need} or more" if need <= V.SUBSTEPS_MAX
+                    else "choose a slower vehicle")
+            name = _culprit(self, stiff.fields)
+            raise V.fail(f"{cls}.{name}", getattr(self, name),
+                         f"makes the velocity dynamics too fast for RK4 at the sub-step "
+                         f"h = dt / substeps = {h:g} s: their fastest rate inside the motion "
+                         f"bounds is {stiff.rate:.4g} 1/s (largest term {stiff.term} = "
+                         f"{stiff.term_rate:.4g} 1/s, with {_fields(self, stiff.fields)}) and "
+                         f"rate * h must be <= {RK4_STEP_MAX} (it is {stiff.rate * h:.4g}); "
+                         f"{hint}")
 
 
 @dataclass(frozen=True)
@@ -158,6 +250,14 @@ class DynamicUnicycle(VehicleModel):
         yaw = self.torque_max / self.d_r
         return MotionBounds(speed, 0.0, yaw, (self.force_max + self.d_v * speed) / self.mass,
                             0.0, (self.torque_max + self.d_r * yaw) / self.inertia)
+
+    def stiffness(self, start_speed: float) -> Stiffness:
+        """The Jacobian of (v', r') is diag(-d_v / m, -d_r / I) everywhere: the rates are
+        the inverse time constants of speed and yaw."""
+        terms = [(self.d_v / self.mass, "d_v / mass", ("mass", "d_v")),
+                 (self.d_r / self.inertia, "d_r / inertia", ("inertia", "d_r"))]
+        rate, term, fields = max(terms, key=lambda t: t[0])
+        return Stiffness(rate, term, rate, fields, ("d_v", "force_max"), ("d_r", "torque_max"))
 
     def rates(self, v: FloatArray, r: FloatArray, force: FloatArray, torque: FloatArray
               ) -> tuple[FloatArray, FloatArray]:
@@ -300,6 +400,34 @@ class AUV3DOF(VehicleModel):
             (f + self.m_v * v * r + d_u[0] * u + d_u[1] * u * u) / self.m_u,
             (self.m_u * u * r + d_v[0] * v + d_v[1] * v * v) / self.m_v,
             (g + munk * u * v + d_r[0] * r + d_r[1] * r * r) / self.m_r)
+
+    def stiffness(self, start_speed: float) -> Stiffness:
+        """Entrywise bounds of |d(u', v', r') / d(u, v, r)| over the motion-bounds box
+        (|u| <= U, |v| <= V, |r| <= R): damping slopes d_k1 + 2 d_k2 |x| on the diagonal,
+        the Coriolis and Munk couplings (m_v r, m_v v; m_u r, m_u u; |m_u - m_v| v,
+        |m_u - m_v| u) off it, each over its axis' mass."""
+        b = self.motion_bounds(start_speed)
+        big_u, big_v, big_r = b.speed, b.sway, b.yaw_rate
+        mu, mv, mr, munk = self.m_u, self.m_v, self.m_r, abs(self.m_u - self.m_v)
+        su, sv, sr = ("mass", "x_udot"), ("mass", "y_vdot"), ("inertia", "n_rdot")
+        bu, br = ("force_max",), ("torque_max",)  # they set the box: U, R (and V)
+        terms: list[list[tuple[float, str, tuple[str, ...]]]] = [
+            [((self.d_u1 + 2 * self.d_u2 * big_u) / mu, "(d_u1 + 2 d_u2 |u|) / m_u",
+              (*su, "d_u1", "d_u2", *bu)),
+             (mv * big_r / mu, "m_v |r| / m_u", (*su, "y_vdot", *br)),
+             (mv * big_v / mu, "m_v |v| / m_u", (*su, "y_vdot", *bu, *br))],
+            [(mu * big_r / mv, "m_u |r| / m_v", (*sv, "x_udot", *br)),
+             ((self.d_v1 + 2 * self.d_v2 * big_v) / mv, "(d_v1 + 2 d_v2 |v|) / m_v",
+              (*sv, "d_v1", "d_v2", *bu, *br)),
+             (mu * big_u / mv, "m_u |u| / m_v", (*sv, "x_udot", *bu))],
+            [(munk * big_v / mr, "|m_u - m_v| |v| / m_r", (*sr, "x_udot", "y_vdot", *bu, *br)),
+             (munk * big_u / mr, "|m_u - m_v| |u| / m_r", (*sr, "x_udot", "y_vdot", *bu)),
+             ((self.d_r1 + 2 * self.d_r2 * big_r) / mr, "(d_r1 + 2 d_r2 |r|) / m_r",
+              (*sr, "d_r1", "d_r2", *br))]]
+        rate = _perron([[t[0] for t in row] for row in terms])
+        top = max((t for row in terms for t in row), key=lambda t: t[0])
+        return Stiffness(rate, top[1], top[0], top[2], ("d_u2", "d_u1", "force_max"),
+                         ("d_r2", "d_r1", "torque_max"))
 
     def damping(self, u: FloatArray, v: FloatArray, r: FloatArray
                 ) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -42,6 +42,8 @@ def ws(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     (tmp_path / "afile").write_text("x")
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "notes.txt").write_text("mine")
+    (tmp_path / "rllib_run").mkdir()  # a coordpf train rllib run folder's marker
+    (tmp_path / "rllib_run" / "rllib_run.json").write_text('{"format": "coordpf-rllib"}')
     shutil.copytree(LEGACY, tmp_path / "legacy")
     short = {k: dataclasses.replace(v, horizon=2.0) for k, v in SCENARIOS.items()}
     def get(name: object) -> object:
@@ -145,6 +147,77 @@ CATALOGUE: list[tuple[str, list[str], tuple[str, ...], str, str]] = [
     ("demo unknown scenario", ["demo", "--scenario", "moon"], (), ERROR, "invalid choice"),
     ("demo without matplotlib", ["demo", "--out", "d"], ("matplotlib",), ERROR,
      'pip install "coordpf[plot]"'),
+    ("train --set also given by its flag", [*TRAIN, "--out", "new", "--set", "timesteps=abc",
+                                            "--timesteps", "100"], (), ERROR,
+     "timesteps is also given by --timesteps 100"),
+    ("train --set out also given by --out", [*TRAIN, "--out", "new", "--set", "out=5"], (),
+     ERROR, "out is also given by --out new"),
+    ("train --set a fractional timesteps", [*TRAIN, "--out", "new", "--set", "timesteps=1.5"],
+     (), ERROR, "timesteps must be an integer >= 1, got 1.5"),
+    ("train --set a boolean timesteps", [*TRAIN, "--out", "new", "--set", "timesteps=true"],
+     (), ERROR, "timesteps must be an integer >= 1, got True"),
+    ("train --set out a number", [*TRAIN, "--set", "out=5"], (), ERROR,
+     "out (--out) must be a directory path, got 5"),
+    ("train --set another algorithm", [*TRAIN, "--out", "new", "--set", "algorithm=a2c"], (),
+     ERROR, "algorithm 'a2c' differs from the command's, coordpf train ppo"),
+    ("train --set the other algorithm's section", [*TRAIN, "--out", "new", "--set",
+                                                   "sac.learning_rate=0.1"], (), ERROR,
+     "section 'sac' configures coordpf train sac"),
+    ("train residual.* without a residual", [*TRAIN, "--out", "new", "--set",
+                                             "residual.scale=5"], (), ERROR,
+     "residual.scale = 5 has no effect without a residual"),
+    ("train --set NaN", [*TRAIN, "--out", "new", "--set", "ppo.learning_rate=NaN"], (), ERROR,
+     "--set ppo.learning_rate=NaN: must be a finite number"),
+    ("train --set nested too deeply", [*TRAIN, "--out", "new", "--set",
+                                       "ppo.gamma=" + "[" * 100_000 + "]" * 100_000], (),
+     ERROR, "--set ppo.gamma: the value is not a usable JSON value"),
+    ("train --set a 5000-digit integer", [*TRAIN, "--out", "new", "--set", "seed=" + "7" * 5000],
+     (), ERROR, "--set seed: the value is not a usable JSON value"),
+    ("train device tpu", [*TRAIN, "--out", "new", "--set", "device=tpu"], (), ERROR,
+     "device must be one of cpu, cuda, cuda:<index>, mps, auto; got 'tpu'"),
+    ("train a rollout buffer beyond memory", [*TRAIN, "--out", "new", "--set",
+                                              f"ppo.n_steps={10**15}"], (), ERROR,
+     "more than this machine's memory"),
+    ("train --out ''", [*TRAIN, "--out", ""], (), ERROR,
+     "out (--out) must be a directory path, got ''"),
+    ("train a curriculum of two layouts", ["train", "ppo", "--curriculum", "paper,paper_auv",
+                                           "--out", "new"], (), ERROR,
+     "'paper' observes the base fields only but 'paper_auv' observes the base fields + "
+     "[r, sway, beta]"),
+    ("train a curriculum of two equally wide layouts",
+     ["train", "ppo", "--scenario", "paper_dynamic", "--curriculum",
+      "paper_dynamic,paper_lossy", "--out", "new"], (), ERROR,
+     "observes the base fields + [r] but 'paper_lossy' observes the base fields + [aoi]"),
+    ("train a billion worlds", [*TRAIN, "--out", "new", "--n-worlds", "1000000000"], (), ERROR,
+     "n_worlds (--n-worlds) must be an integer in [1, 100000]"),
+    ("train a seed past 2**64", [*TRAIN, "--out", "new", "--seed", str(2**70)], (), ERROR,
+     "seed (--seed) must be below 2**32"),
+    ("train rllib unknown option", ["train", "rllib", "--out", "new", "--bogus"], (), ERROR,
+     "unrecognized arguments: --bogus"),
+    ("train rllib a seed past 2**32", ["train", "rllib", "--out", "new", "--seed",
+                                       str(2**40)], (), ERROR, "seed (--seed) must be below"),
+    ("train rllib into a non-empty folder", ["train", "rllib", "--out", "full"], (), ERROR,
+     "is not empty"),
+    ("train rllib --out ''", ["train", "rllib", "--out", ""], (), ERROR,
+     "--out must be a directory path"),
+    ("train rllib an unreachable Ray", ["train", "rllib", "--out", "new", "--ray-address",
+                                        "127.0.0.1:1"], (), ERROR, "no Ray cluster answers"),
+    ("train rllib without ray", ["train", "rllib", "--out", "new"], ("ray",), ERROR,
+     'pip install "coordpf[ray]"'),
+    ("bench --scenarios ''", ["bench", "--policy", "zero", "--scenarios", ""], (), ERROR,
+     "--scenarios must name at least one scenario"),
+    ("bench --ray an unreachable address", ["bench", "--policy", "zero", "--ray",
+                                            "127.0.0.1:1"], (), ERROR, "no Ray cluster answers"),
+    ("bench --ray not an address", ["bench", "--policy", "zero", "--ray", "somewhere"], (),
+     ERROR, "--ray must be local, auto or HOST:PORT"),
+    ("eval an RLlib run without ray", ["eval", "--policy", "rllib_run"], ("ray",), ERROR,
+     'pip install "coordpf[ray]"'),
+    ("eval an RLlib run without stable-baselines3 (a [ray] install)",
+     ["eval", "--policy", "rllib_run"], ("stable_baselines3", "ray"), ERROR,
+     'needs the Python package \'ray\''),
+    ("bench an RLlib run without stable-baselines3 (a [ray] install)",
+     ["bench", "--policy", "rllib_run", "--no-figures"], ("stable_baselines3", "ray"), ERROR,
+     'needs the Python package \'ray\''),
     ("version", ["--version"], (), FINE, ""),
     ("eval the shipped policy", ["eval", "--policy", "ppo", "--scenario", "line"], (), FINE, ""),
     ("eval a legacy folder with --trust", ["eval", "--policy", "legacy", "--trust"], (), FINE,
@@ -160,6 +233,8 @@ def test_misuse(name: str, argv: list[str], blocked: tuple[str, ...], expected: 
     if "stable_baselines3" not in blocked and any(a in ("ppo", "legacy") for a in argv[:3] +
                                                   argv[2:4]):
         pytest.importorskip("stable_baselines3")
+    if argv[:2] == ["train", "rllib"] and "ray" not in blocked:
+        monkeypatch.setitem(sys.modules, "ray", None)  # never start a Ray in this catalogue
     for mod in blocked:
         monkeypatch.setitem(sys.modules, mod, None)  # its import now raises ImportError
     before = sorted(str(p.relative_to(ws)) for p in ws.rglob("*"))

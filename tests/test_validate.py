@@ -31,6 +31,10 @@ from coordpf_env.scenario import (
 from coordpf_env.vector import FleetVectorEnv
 
 PAPER = SCENARIOS["paper"]
+#: the paper's fleet 0.99 m outside its circles (corridor 1 m), leaving them radially at
+#: v_max: the first step ends the episode (a start outside the corridor is refused)
+LEAVING = {"corridor": 1.0, "start": FixedStart(positions=((50.99, 0.0), (57.99, 0.0)),
+                                                headings=(0.0, 0.0), speeds=(2.0, 2.0))}
 
 
 # --------------------------------------------------------------------------- the specs
@@ -158,7 +162,7 @@ def test_largest_accepted_values_stay_finite() -> None:
     """Class 1, the other side: at the upper bounds a rollout is finite, even the forfeit."""
     weights = RewardWeights(*[V.WEIGHT_MAX] * 6)
     sc = get_scenario("paper", reward=weights, dt=0.1, horizon=V.HORIZON_MAX,
-                      corridor=1.0)  # the paper's start lies 7.6 m off: terminates at once
+                      **LEAVING)  # terminates at once
     assert sc.max_steps == V.STEPS_MAX
     env = parallel_env(sc)
     obs, _ = env.reset(seed=0)
@@ -276,7 +280,7 @@ def test_bool_actions_refused_by_every_view(name: str) -> None:
 @pytest.mark.parametrize("end", ["truncated", "terminated"])
 def test_single_world_gym_views_refuse_step_after_the_end(make, end: str) -> None:
     """Class 5: the Gymnasium views kept stepping past the horizon; the ParallelEnv raises."""
-    kwargs = {"horizon": 2 * PAPER.dt} if end == "truncated" else {"corridor": 1.0}
+    kwargs = {"horizon": 2 * PAPER.dt} if end == "truncated" else LEAVING
     env = make(**kwargs)
     zero = np.zeros(env.action_space.shape, np.float32)
     env.reset(seed=0)
