@@ -13,8 +13,8 @@ here, so they accept the same names:
   :class:`~baselines.ilos.ILOSGains`.
 - ``"zero"``: zero commands; ``"random"`` (``"random:seed=3"``): uniform actions.
 - ``"ppo"``: the shipped policy :data:`PRETRAINED` (v0); the shipped v1 policies of
-  :data:`SHIPPED` by name (``"residual_ppo_v1"``: residual PPO on the reference law,
-  issue 14; ``"residual_ppo_v1_conditions"``: the same under the S8 current, noise and
+  :data:`SHIPPED` by name (``"residual_ppo_v1"``: residual PPO on the reference law
+  (training recipe v1); ``"residual_ppo_v1_conditions"``: the same under the S8 current, noise and
   lag presets; ``"residual_ppo_v1_link"``: on the lossy-link layout, ``paper_lossy`` and
   ``paper_harsh``; ``"residual_ppo_v1_auv"``: on backstepping for ``paper_auv`` in a
   0.2 m/s cross current, recurrent through its integral feature; each folder's README

@@ -78,8 +78,8 @@ def test_identity_ignores_machine_dependent_digits() -> None:
 
 
 def test_v1_mini_cases_csv_is_unchanged(tmp_path: Path) -> None:
-    """The v1 mini run against its cases.csv recorded before v2 (03beb72): the same columns
-    and identifiers, the same numbers (to 1e-9: libm may differ between machines)."""
+    """The v1 mini run against its committed cases.csv (tests/data): the same columns and
+    identifiers, the same numbers (to 1e-9: libm may differ between machines)."""
     argv = ["--suite", "mini", "--suite-version", "v1", "--policy", "lyapunov", "--policy",
             "lyapunov:gamma=0.1", "--no-figures", "--no-progress", "--workers", "1",
             "--out", str(tmp_path)]

@@ -1,4 +1,4 @@
-"""The compiled step's numerical contract (issue 13) and its own rules.
+"""The compiled step's numerical contract and its own rules.
 
 - Every preset's trajectory (1,000 steps, two worlds, the commands the reference
   controller gave the numpy core, replayed) agrees with the numpy core it replaced,

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from baselines.lyapunov import lyapunov_policy
+from baselines.lyapunov import LyapunovGains, lyapunov_policy
 from coordpf_env.conditions import (
     Actuation,
     Conditions,
@@ -122,16 +122,41 @@ def test_shear_current_formula() -> None:
     np.testing.assert_allclose(wx[0], 0.0, atol=1e-15)
 
 
+def cross_current_offset(w_n: float, v: float, g: LyapunovGains) -> float:
+    """S8a's steady cross-track offset of the S5 law on a straight path, solved by
+    bisection from the balance written out here (docs/maths.md, S8a): with
+    sin psi_e = -w_n / v, delta = -theta_a tanh(k_delta y_e) and the law's still-water
+    y_e' = v sin psi_e = -w_n in its delta-dot,
+    theta_a k_delta sech^2(k_delta y_e) w_n = k2 (psi_e - delta) + gamma y_e v sd(psi_e, delta)."""
+    psi = -math.asin(w_n / v)
+
+    def residual(y: float) -> float:
+        delta = -g.theta_a * math.tanh(g.k_delta * y)
+        sd = (math.sin(psi) - math.sin(delta)) / (psi - delta)
+        return (g.theta_a * g.k_delta * w_n / math.cosh(g.k_delta * y) ** 2
+                - g.k2 * (psi - delta) - g.gamma * y * v * sd)
+
+    lo, hi = 0.0, 5.0  # residual(0) = theta_a k_delta w_n - k2 psi > 0 > residual(5)
+    assert residual(lo) > 0.0 > residual(hi)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if residual(mid) > 0.0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def test_the_paper_law_keeps_a_steady_offset_in_a_cross_current() -> None:
-    """S8a: unaware of w, the law settles with y_e != 0 and its heading crabbed by
-    sin psi_e = -w_n / v (the equilibrium of y_e' = v sin psi_e + w_n = 0)."""
+    """S8a: unaware of w, the law settles with its heading crabbed by sin psi_e = -w_n / v
+    (the equilibrium of y_e' = v sin psi_e + w_n = 0) and at the cross-track offset of the
+    yaw law's balance, delta-dot term included: 0.2021 m at 0.2 m/s."""
     w = 0.2
     sc = unsaturated(under("line", current=ConstantCurrent(speed=w, direction=math.pi / 2)))
     traj = simulate(sc, lyapunov_policy(sc), seed=0)
     assert not traj.terminated
     end = slice(-50, None)
     np.testing.assert_allclose(np.sin(traj.psi_e[end]), -w / traj.v[end], atol=2e-3)
-    assert np.all(np.abs(traj.y_e[-1]) > 0.05)  # the offset the ideal world does not have
+    offset = cross_current_offset(w, 1.0, LyapunovGains())
+    assert offset == pytest.approx(0.2021049, abs=1e-7)
+    np.testing.assert_allclose(traj.y_e[-1], offset, atol=1e-6)  # every vehicle, to 1 um
     ideal_sc = unsaturated(get_scenario("line"))
     ideal = simulate(ideal_sc, lyapunov_policy(ideal_sc), seed=0)
     assert np.all(np.abs(ideal.y_e[-1]) < 1e-3)

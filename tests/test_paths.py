@@ -331,7 +331,7 @@ BAD_INPUT = {
                                  r"segments[0] kappa_end"),
     "racetrack_transition": (lambda: racetrack(straight=10.0, transition=12.0),
                              "racetrack.transition"),
-    # silently coerced before the shared validator reached the segments (issue 9 class)
+    # type checks of the shared validator reach the segments too (no silent coercion)
     "racetrack_straight_str": (lambda: racetrack(straight="60"), "(got a str)"),
     "composite_length_bool": (lambda: Composite(segments=(("line", True),)), "(got a bool)"),
     "composite_start_nonfinite": (lambda: Composite(start=(math.inf, 0.0)), "Composite.start"),

@@ -1,5 +1,5 @@
 """The training recipe's pieces: the residual gate, the precision and quadratic shaping
-terms and the ``best/`` selection metric (issue 14)."""
+terms and the ``best/`` selection metric (training recipe v1)."""
 
 from __future__ import annotations
 

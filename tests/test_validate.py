@@ -248,7 +248,7 @@ def test_numpy_numbers_and_arrays_are_accepted_and_stored_as_python() -> None:
     (lambda: CoordPFVecEnv("line", stagger="yes"), "stagger"),
 ])
 def test_no_silent_coercion(build, field: str) -> None:
-    """Class 4: strings, bools and floats are no longer coerced into other types."""
+    """Class 4: strings, bools and floats are refused, not coerced into other types."""
     with pytest.raises(ValueError, match=rf"^{re.escape(field)} = "):
         build()
     assert Circle(radius=30.0, clockwise=np.bool_(True)).clockwise is True

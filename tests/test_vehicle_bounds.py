@@ -87,7 +87,7 @@ def _biased_actions(rng: np.random.Generator, shape: tuple[int, ...], k: int,
 def test_random_actions_stay_inside_the_boxes(name: str) -> None:
     """Random actions (held near full input) on a dynamic preset: the raw state and the
     true, unclipped observation quantities lie inside the boxes, and the surge speed
-    passes limits.v_max (what the old v_max-derived boxes missed)."""
+    passes limits.v_max (boxes derived from v_max would miss it)."""
     sc = get_scenario(name, corridor=1000.0) if name != "auv_pipeline" else get_scenario(name)
     task = FleetTask(sc, 16)
     core = task.core

@@ -1,6 +1,6 @@
 """Record (or check) closed-loop trajectories of every preset: the numerical contract of
-the simulator across rewrites (issue 13: the compiled step must agree with the numpy
-implementation it replaced to <= 1e-12 relative over 1,000 steps).
+the simulator across rewrites (the compiled step agrees with the numpy implementation
+recorded in the file to <= 1e-12 relative over 1,000 steps).
 
 For every preset: two worlds (``FleetTask``, seed 0), 1,000 control steps under the
 reference controller plus a seeded perturbation of amplitude 0.1 (so the commands are

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Training campaigns of issue 14 (README "Training recipe v1"): the exact commands behind
+# Training campaigns of training recipe v1 (README "Training recipe v1"): the exact commands behind
 # the README's learned-agent tables and the shipped v1 policies. Run from the repository root:
 #
 #   bash agents/configs/recipes/campaign.sh nominal      # PPO, SAC, residual PPO, residual SAC on `paper`, seeds 0-2
