@@ -96,13 +96,15 @@ def needs_rl(spec: str) -> bool:
 
 
 def needed_modules(spec: str) -> tuple[str, ...]:
-    """The packages loading ``spec`` imports: none for a named controller, ray and torch
-    for a ``coordpf train rllib`` run folder (the ``[ray]`` extra), torch and
-    stable-baselines3 for every other trained policy (``[rl]``)."""
+    """The packages loading ``spec`` imports: none for a named controller (or a path that
+    does not exist), ray and torch for a ``coordpf train rllib`` run folder (the ``[ray]``
+    extra), torch and stable-baselines3 for every other trained policy (``[rl]``)."""
     from agents.rllib_policy import is_rllib_run
 
     if not needs_rl(spec):
         return ()
+    if spec not in SHIPPED and not FsPath(spec).exists():
+        return ()  # loading says "no such file or directory", not "install torch"
     if spec not in SHIPPED and is_rllib_run(spec):
         return ("ray", "torch")
     return ("torch", "stable_baselines3")

@@ -828,8 +828,6 @@ def train(config: Mapping[str, Any], resume: bool = False,
             log(note)
     iteration = algo.iteration_steps(model)
     total = rollout_total(start, cfg["timesteps"], iteration)
-    log(f"coordpf train: {algo.name} to {cfg['timesteps']:,} agent-steps (timesteps: "
-        f"--timesteps, else configs/algo/{algo.name}.json)")
     if total != max(start, cfg["timesteps"]):
         log(f"coordpf train: --timesteps {cfg['timesteps']:,} rounds up to {total:,} "
             f"({algo.iteration_text(model)})")
@@ -929,6 +927,9 @@ def main_sb3(algorithm: str, argv: Sequence[str]) -> int:
         needed += ["tensorboard"] if cfg["tensorboard"] else []
         needed += ["tqdm", "rich"] if cfg["progress_bar"] else []
         require(needed, "training")
+        if args.timesteps is None and not args.resume:
+            print(f"coordpf train: {algorithm.upper()} for {cfg['timesteps']:,} agent-steps, the "
+                  "config's budget (--timesteps sets it)")
         run = train(cfg, resume=args.resume, timesteps=args.timesteps,
                     overwrite=args.overwrite, command=["coordpf", "train", algorithm, *argv])
         watch = f" (watch: tensorboard --logdir {run / 'tb'})" if (run / "tb").is_dir() else ""

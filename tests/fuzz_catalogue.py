@@ -19,6 +19,7 @@ policy specs); ``interaction_cases()`` the actions and resets of every view
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -28,6 +29,8 @@ from typing import Any
 import numpy as np
 
 CLEAR, FINE, BAD = "clear error", "accepted and fine", "bad"
+#: the SB3 VecEnv view (CoordPFVecEnv) is covered where stable-baselines3 is installed
+HAS_SB3 = importlib.util.find_spec("stable_baselines3") is not None
 ROLLOUT_STEPS = 3
 STEP_BUDGET_S = 0.5
 BUILD_BUDGET_S = 5.0
@@ -176,7 +179,6 @@ def exercise(obj: Any) -> None:
     from gymnasium import Env
     from gymnasium.vector import VectorEnv
 
-    from agents.vec_env import CoordPFVecEnv
     from baselines.lyapunov import LyapunovController, LyapunovGains
     from coordpf_env.env import CoordPFParallelEnv
     from coordpf_env.paths import Path
@@ -214,12 +216,18 @@ def exercise(obj: Any) -> None:
         roll_vector(obj)
     elif isinstance(obj, Env):
         roll_gym(obj)
-    elif isinstance(obj, CoordPFVecEnv):
+    elif HAS_SB3 and _is_sb3_view(obj):
         roll_sb3(obj)
     elif isinstance(obj, Policy):
         roll_parallel(CoordPFParallelEnv("line"), obj)
     else:  # pragma: no cover - a catalogue entry of an unknown kind
         raise Unfit(f"no rollout for {type(obj).__name__}")
+
+
+def _is_sb3_view(obj: Any) -> bool:
+    from agents.vec_env import CoordPFVecEnv
+
+    return isinstance(obj, CoordPFVecEnv)
 
 
 def _build_and_exercise(build: Callable[[Any], Any], value: Any) -> Callable[[], None]:
@@ -269,7 +277,6 @@ def _field_names(owner: str, field: str) -> tuple[str, ...]:
 def config_cases() -> list[Case]:
     """>= 300 bad or borderline inputs through every public constructor."""
     from agents.policies import load_policy
-    from agents.vec_env import CoordPFVecEnv
     from baselines.envs import single_vehicle_env
     from baselines.lyapunov import LyapunovGains
     from coordpf_env.env import CoordPFParallelEnv
@@ -471,18 +478,22 @@ def config_cases() -> list[Case]:
     cases.extend(_cases_for("SingleVehicleEnv(vehicle)", ("vehicle = ",),
                             lambda v: single_vehicle_env("line", vehicle=v),
                             [3, -1, 1.0, True, "1", None, np.int64(2), 0]))
-    for arg, values in [("n_worlds", INTEGER_VALUES[:12]),
-                        ("minimal_obs", FLAG_VALUES[:8] + [np.bool_(False)]),
-                        ("stagger", FLAG_VALUES[:8] + [True]),
-                        ("render_mode", ["human", "ansi", 0, "rgb_array"])]:
-        cases.extend(_cases_for(f"CoordPFVecEnv({arg})", (f"{arg} = ",),
-                                lambda v, a=arg: CoordPFVecEnv("line", **{a: v}), values))
-    cases.extend(_cases_for("CoordPFVecEnv(worlds_per_scenario)", ("worlds_per_scenario",),
-                            lambda v: CoordPFVecEnv(scenarios=["line", "sine"],
-                                                    worlds_per_scenario=v),
-                            [0, [1], [1, 0], [1, True], "2", [1, 2], 2]))
-    cases.extend(_cases_for("CoordPFVecEnv(scenarios)", ("scenarios",),
-                            lambda v: CoordPFVecEnv(scenarios=v), [[], "line", 5, ("line",)]))
+    if HAS_SB3:
+        from agents.vec_env import CoordPFVecEnv
+
+        for arg, values in [("n_worlds", INTEGER_VALUES[:12]),
+                            ("minimal_obs", FLAG_VALUES[:8] + [np.bool_(False)]),
+                            ("stagger", FLAG_VALUES[:8] + [True]),
+                            ("render_mode", ["human", "ansi", 0, "rgb_array"])]:
+            cases.extend(_cases_for(f"CoordPFVecEnv({arg})", (f"{arg} = ",),
+                                    lambda v, a=arg: CoordPFVecEnv("line", **{a: v}), values))
+        cases.extend(_cases_for("CoordPFVecEnv(worlds_per_scenario)", ("worlds_per_scenario",),
+                                lambda v: CoordPFVecEnv(scenarios=["line", "sine"],
+                                                        worlds_per_scenario=v),
+                                [0, [1], [1, 0], [1, True], "2", [1, 2], 2]))
+        cases.extend(_cases_for("CoordPFVecEnv(scenarios)", ("scenarios",),
+                                lambda v: CoordPFVecEnv(scenarios=v),
+                                [[], "line", 5, ("line",)]))
 
     # policy specs
     specs = ["random:seed=1.5", "random:seed=-1", "random:seed=x", "random:seed=", "random:x=1",
@@ -539,9 +550,14 @@ SEED_VALUES: list[Any] = [-1, 1.5, "3", True, np.bool_(False), np.float64(3.0), 
                           {"seed": 1}, -(2**70), None, 0, np.int64(7), np.uint32(5), 2**70]
 
 
+def _sb3_view() -> Any:
+    from agents.vec_env import CoordPFVecEnv
+
+    return CoordPFVecEnv("line", 2)
+
+
 def interaction_cases() -> list[Case]:
     """>= 100 bad or borderline actions and resets through every view."""
-    from agents.vec_env import CoordPFVecEnv
     from baselines.envs import single_vehicle_env
     from coordpf_env.env import parallel_env
     from coordpf_env.gym_env import FleetEnv
@@ -555,7 +571,7 @@ def interaction_cases() -> list[Case]:
                           "FleetEnv": lambda: FleetEnv("line"),
                           "SingleVehicleEnv": lambda: single_vehicle_env("line", vehicle=1),
                           "FleetVectorEnv": lambda: FleetVectorEnv(2, "line"),
-                          "CoordPFVecEnv": lambda: CoordPFVecEnv("line", 2)}[name]()
+                          "CoordPFVecEnv": _sb3_view}[name]()
         return made[name]
 
     def one_step(name: str, action: Any) -> None:
@@ -594,7 +610,7 @@ def interaction_cases() -> list[Case]:
             _ok(None, obs, "observation")
 
     shapes = {"ParallelEnv": (2,), "FleetEnv": (6,), "SingleVehicleEnv": (2,),
-              "FleetVectorEnv": (2, 6), "CoordPFVecEnv": (6, 2)}
+              "FleetVectorEnv": (2, 6), **({"CoordPFVecEnv": (6, 2)} if HAS_SB3 else {})}
     cases: list[Case] = []
     for name, shape in shapes.items():
         for label, action, marks in _action_variants(shape):

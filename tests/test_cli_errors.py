@@ -230,8 +230,8 @@ CATALOGUE: list[tuple[str, list[str], tuple[str, ...], str, str]] = [
 def test_misuse(name: str, argv: list[str], blocked: tuple[str, ...], expected: str, word: str,
                 ws: Path, monkeypatch: pytest.MonkeyPatch,
                 capsys: pytest.CaptureFixture[str]) -> None:
-    if "stable_baselines3" not in blocked and any(a in ("ppo", "legacy") for a in argv[:3] +
-                                                  argv[2:4]):
+    if "stable_baselines3" not in blocked and any(a in ("ppo", "sac", "legacy")
+                                                  for a in argv[:3] + argv[2:4]):
         pytest.importorskip("stable_baselines3")
     if argv[:2] == ["train", "rllib"] and "ray" not in blocked:
         monkeypatch.setitem(sys.modules, "ray", None)  # never start a Ray in this catalogue

@@ -28,14 +28,14 @@ from coordpf_env import jit
 from coordpf_env.env import CoordPFParallelEnv
 from coordpf_env.scenario import SCENARIOS, get_scenario
 from coordpf_env.task import FleetTask
+from tests.sources import repo_file
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
-GOLDEN = ROOT / "tests" / "data" / "golden_numpy.npz"
+GOLDEN = pathlib.Path(__file__).resolve().parent / "data" / "golden_numpy.npz"
 
 
 def _tool():
     spec = importlib.util.spec_from_file_location("golden_trajectories",
-                                                  ROOT / "tools" / "golden_trajectories.py")
+                                                  repo_file("tools", "golden_trajectories.py"))
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

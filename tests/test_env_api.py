@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import types
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +27,7 @@ from coordpf_env.infos import INFO_KEYS, info_table
 from coordpf_env.observation import MINIMAL_DIM, OBS_DIM, OBS_NAMES
 from coordpf_env.registration import PETTINGZOO_ID, PETTINGZOO_REGISTRY, register_envs
 from coordpf_env.scenario import SCENARIOS
+from tests.sources import repo_file
 
 PRESETS = sorted(SCENARIOS)
 
@@ -164,7 +164,7 @@ def test_docstring_sections_and_observation_table() -> None:
         assert f"## {section}" in doc
     for key in INFO_KEYS:  # the infos table, assembled from coordpf_env.infos
         assert f"| `{key}` |" in doc
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = repo_file("README.md").read_text()
     assert info_table() in readme  # README's copy of the table is current
     assert observation_table("paper") in readme  # and so is its observation table
     for i, name in enumerate(OBS_NAMES):

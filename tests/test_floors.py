@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import pytest
 
+from tests.sources import repo_file
+
 tomllib = pytest.importorskip("tomllib")  # Python 3.11+
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_declared_floors_are_the_tested_ones() -> None:
-    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    deps = tomllib.loads(repo_file("pyproject.toml").read_text())["project"]["dependencies"]
     declared = dict(re.fullmatch(r"([A-Za-z0-9_.-]+)>=([0-9.]+)", d).groups() for d in deps)
-    ci = (ROOT / ".ci" / "run").read_text()
+    ci = repo_file(".ci", "run").read_text()
     pins = re.search(r"ECO_FLOORS=\(([^)]*)\)", ci)
     assert pins, ".ci/run has no ECO_FLOORS=(...) list"
     tested = dict(re.findall(r'"([A-Za-z0-9_.-]+)==([0-9.]+)"', pins.group(1)))

@@ -32,11 +32,14 @@ def _report(what: str, cases: list[fc.Case], counts: collections.Counter[str]) -
           f"{fc.FINE} {counts[fc.FINE]} / {fc.BAD} {counts[fc.BAD]}")
 
 
+#: the SB3 VecEnv view is covered where stable-baselines3 is installed ([rl] extra)
+SB3 = ("CoordPFVecEnv",) if fc.HAS_SB3 else ()
 OWNERS = ("Scenario.", "VehicleLimits.", "FixedStart.", "RandomStart.", "RewardWeights.",
           "Line.", "Circle.", "Sinusoid.", "Lemniscate.", "WaypointSpline.", "Composite.",
           "racetrack.", "LyapunovGains.", "CoordPFParallelEnv(", "FleetEnv(",
-          "SingleVehicleEnv(", "FleetVectorEnv(", "CoordPFVecEnv(", "load_policy")
-VIEWS = ("ParallelEnv.", "FleetEnv.", "SingleVehicleEnv.", "FleetVectorEnv.", "CoordPFVecEnv.")
+          "SingleVehicleEnv(", "FleetVectorEnv(", *(f"{n}(" for n in SB3), "load_policy")
+VIEWS = ("ParallelEnv.", "FleetEnv.", "SingleVehicleEnv.", "FleetVectorEnv.",
+         *(f"{n}." for n in SB3))
 
 
 def test_fuzz_constructors() -> None:

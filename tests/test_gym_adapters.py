@@ -11,7 +11,6 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from baselines.envs import single_vehicle_env
 from baselines.lyapunov import LyapunovController
@@ -19,7 +18,12 @@ from coordpf_env.env import parallel_env
 from coordpf_env.gym_env import FleetEnv, SingleVehicleEnv
 from coordpf_env.observation import MINIMAL_DIM, OBS_DIM
 from coordpf_env.policy import ZeroPolicy
-from coordpf_env.registration import FLEET_ID, SINGLE_VEHICLE_ID, register_envs
+from coordpf_env.registration import (
+    FLEET_ID,
+    PETTINGZOO_REGISTRY,
+    SINGLE_VEHICLE_ID,
+    register_envs,
+)
 from coordpf_env.reward import TERMS
 from coordpf_env.scenario import FixedStart, get_scenario
 from coordpf_env.simulate import simulate
@@ -44,6 +48,9 @@ def test_gymnasium_check_env_no_warnings(env_id: str, scenario: str) -> None:
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("scenario", ["paper", "waypoints"])
 def test_sb3_check_env_no_warnings(env_id: str, scenario: str) -> None:
+    pytest.importorskip("stable_baselines3", reason="SB3's env checker: the [rl] extra")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3_check_env(gymnasium.make(env_id, scenario=scenario), warn=True)
@@ -67,6 +74,8 @@ def test_make_and_specs() -> None:
 
 def test_import_coordpf_env_registers() -> None:
     """A fresh interpreter: ``import coordpf_env`` alone makes every id available."""
+    if not PETTINGZOO_REGISTRY:
+        pytest.skip("this PettingZoo has no registry (< 1.27): only the Gymnasium ids exist")
     code = ("import coordpf_env, gymnasium, pettingzoo; "
             f"gymnasium.make({FLEET_ID!r}); gymnasium.make({SINGLE_VEHICLE_ID!r}); "
             "pettingzoo.make('parallel', 'coordpf/CoordPF-v0')")

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+from tests.sources import package_dir
+
 #: package -> the packages above it, which it must not import
 ABOVE = {"coordpf_env": ("baselines", "agents", "benchmarks", "coordpf"),
          "baselines": ("agents", "benchmarks", "coordpf"),
@@ -31,10 +32,11 @@ def _imported_modules(path: Path) -> set[str]:
 def test_no_upward_import_statement(package: str) -> None:
     """Every import statement (lazy ones inside functions included) points down or sideways."""
     bad = []
-    for f in sorted((ROOT / package).rglob("*.py")):
+    root = package_dir(package)
+    for f in sorted(root.rglob("*.py")):
         for mod in _imported_modules(f):
             if mod.split(".")[0] in ABOVE[package]:
-                bad.append(f"{f.relative_to(ROOT)} imports {mod}")
+                bad.append(f"{package}/{f.relative_to(root)} imports {mod}")
     assert not bad, bad
 
 
@@ -58,7 +60,8 @@ s = SingleVehicleEnv("line", others=ZeroPolicy()); s.reset(seed=0); s.step(np.ze
 FleetVectorEnv(2, "line").reset(seed=0)
 print("ok")
 """
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-c", code], cwd=package_dir("coordpf_env").parent,
+                         capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().endswith("ok")

@@ -9,6 +9,7 @@ from benchmarks import peers
 
 
 def test_coordpf_cells_run() -> None:
+    pytest.importorskip("stable_baselines3", reason="coordpf's VecEnv cell is its SB3 VecEnv")
     assert peers.coordpf_parallel(0.02) > 0
     assert peers.coordpf_vec(8, 0.02) > 0
 
@@ -24,6 +25,7 @@ def test_report_prints_the_ratios() -> None:
 
 
 def test_profile_table(capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("stable_baselines3", reason="the profile runs coordpf's SB3 VecEnv")
     assert peers.main(["--profile", "8"]) == 0
     out = capsys.readouterr().out
     assert "step_kernel.integrate" in out and "ns per agent-step" in out

@@ -4,7 +4,6 @@ terms and the ``best/`` selection metric (training recipe v1)."""
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +15,7 @@ from agents.shaping import check_shaping, precision_term, quadratic_term  # noqa
 from agents.train import load_config, selection_score  # noqa: E402
 from coordpf_env.observation import observation_names  # noqa: E402
 from coordpf_env.scenario import RewardWeights, get_scenario  # noqa: E402
+from tests.sources import package_dir  # noqa: E402
 
 NAMES = observation_names(get_scenario("paper"))
 
@@ -262,7 +262,7 @@ def test_select_by_error() -> None:
 
 
 # --------------------------------------------------------------------------- recipes
-RECIPES = Path(__file__).resolve().parents[1] / "agents" / "configs" / "recipes"
+RECIPES = package_dir("agents") / "configs" / "recipes"
 
 
 def test_campaign_recipes_exist_and_load() -> None:

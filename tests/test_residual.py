@@ -14,6 +14,7 @@ pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3 import PPO, SAC  # noqa: E402
 
+from agents import run_folder as rf  # noqa: E402
 from agents.evaluate import evaluate  # noqa: E402
 from agents.policies import TrainedPolicy, load_policy  # noqa: E402
 from agents.residual import Residual, ResidualSpec, compose  # noqa: E402
@@ -203,6 +204,19 @@ def test_residual_training_saves_the_spec_and_loads_composed(tmp_path, algorithm
     meta_file.write_text(json.dumps(meta))
     with pytest.raises(RunFolderError, match=r"residual.scale must be a number in \(0, 2\]"):
         load_policy(str(run / "model"), sc)
+    # a valid edit is refused too: by state.json's own digest, and (digest redone, or a
+    # state older than the digest) against the run's config.json
+    for edit in (lambda m: m["residual"].update(scale=0.5), lambda m: m.update(residual=None)):
+        meta = json.loads(meta_file.read_text())
+        meta["residual"] = {"policy": "lyapunov", "scale": 0.25}
+        edit(meta)
+        meta_file.write_text(json.dumps(meta))
+        with pytest.raises(RunFolderError, match="has been edited: its entries differ"):
+            load_policy(str(run / "model"), sc)
+        meta[rf.SELF_DIGEST] = rf.state_digest(meta)
+        meta_file.write_text(json.dumps(meta))
+        with pytest.raises(RunFolderError, match="differs from the run's config.json"):
+            load_policy(str(run / "model"), sc)
 
 
 def test_residual_eval_at_start_is_the_reference(tmp_path) -> None:

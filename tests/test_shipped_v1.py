@@ -5,14 +5,13 @@ policy: paper_auv in a cross current, recurrent through its integrals)."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.policies import SHIPPED, load_policy  # noqa: E402
+from agents.policies import SHIPPED, load_for, load_policy  # noqa: E402
 from agents.train import scenario_from_entry  # noqa: E402
 from benchmarks.cases import make_case  # noqa: E402
 from benchmarks.suite import run_batch  # noqa: E402
@@ -20,12 +19,13 @@ from coordpf_env.env import CoordPFParallelEnv  # noqa: E402
 from coordpf_env.metrics import episode_metrics  # noqa: E402
 from coordpf_env.observation import observation_names  # noqa: E402
 from coordpf_env.scenario import Scenario, get_scenario  # noqa: E402
+from tests.sources import package_dir  # noqa: E402
 
 #: shipped v1 name -> the scenario of its headline (a preset, or a name of ENTRIES)
 HEADLINE = {"residual_ppo_v1": "paper", "residual_ppo_v1_conditions": "paper_current",
             "residual_ppo_v1_link": "paper_harsh", "residual_ppo_v1_auv": "paper_auv_current"}
 #: scenarios given as recipe entries: name -> file (as ``benchmarks.learners --entry``)
-ENTRIES = {"paper_auv_current": Path(__file__).resolve().parents[1] / "agents" / "configs"
+ENTRIES = {"paper_auv_current": package_dir("agents") / "configs"
            / "recipes" / "paper_auv_current.json"}
 
 
@@ -118,3 +118,12 @@ def test_auv_policy_beats_backstepping_in_the_current() -> None:
     for r, g in zip(ref, got, strict=True):
         assert g["formation_rms"] < r["formation_rms"]
         assert g["formation_rms_last_half"] < r["formation_rms_last_half"] - 0.002
+
+
+def test_a_layout_of_equal_width_and_other_columns_is_refused() -> None:
+    """The link policy reads base + aoi (11 columns); paper_dynamic observes base + r
+    (11 columns too): refused by the columns' names, not accepted by the width."""
+    with pytest.raises(ValueError, match="column 10 is 'aoi' for the model, 'r' in the scenario"):
+        load_policy("residual_ppo_v1_link", "paper_dynamic")
+    load_policy("residual_ppo_v1_link", "paper_lossy")  # its own layout
+    load_for("residual_ppo_v1", get_scenario("paper_lossy"))  # base: the leading columns

@@ -5,6 +5,7 @@ refused, silent coercion, views that disagree)."""
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import re
 
@@ -12,7 +13,6 @@ import numpy as np
 import pytest
 
 from agents.policies import load_policy
-from agents.vec_env import CoordPFVecEnv
 from baselines.envs import single_vehicle_env
 from baselines.lyapunov import LyapunovGains
 from coordpf_env import validate as V
@@ -192,10 +192,21 @@ def test_errors_name_field_value_and_what_is_allowed(build, pattern: str) -> Non
         build()
 
 
+def _vec_env(*args: object, **kwargs: object) -> object:
+    """agents.vec_env.CoordPFVecEnv, the SB3 view (skips without the [rl] extra)."""
+    pytest.importorskip("stable_baselines3", reason="the SB3 VecEnv view needs the [rl] extra")
+    from agents.vec_env import CoordPFVecEnv
+
+    return CoordPFVecEnv(*args, **kwargs)
+
+
 def _views() -> dict[str, object]:
-    return {"parallel": parallel_env("line"), "fleet": FleetEnv("line"),
-            "single": single_vehicle_env("line", vehicle=1),
-            "vector": FleetVectorEnv(2, "line"), "sb3": CoordPFVecEnv("line", 2)}
+    """Every view; the SB3 one where stable-baselines3 is installed."""
+    views = {"parallel": parallel_env("line"), "fleet": FleetEnv("line"),
+             "single": single_vehicle_env("line", vehicle=1), "vector": FleetVectorEnv(2, "line")}
+    if importlib.util.find_spec("stable_baselines3") is not None:
+        views["sb3"] = _vec_env("line", 2)
+    return views
 
 
 @pytest.mark.parametrize("seed", [-1, 1.5, "3", True, np.float64(2.0)])
@@ -245,7 +256,7 @@ def test_numpy_numbers_and_arrays_are_accepted_and_stored_as_python() -> None:
     (lambda: load_policy("random:seed=1.5", "line"), "policy spec 'random:seed=1.5': seed"),
     (lambda: load_policy("random:seed=-1", "line"), "policy spec 'random:seed=-1': seed"),
     (lambda: parallel_env("line", minimal_obs=1), "minimal_obs"),
-    (lambda: CoordPFVecEnv("line", stagger="yes"), "stagger"),
+    (lambda: _vec_env("line", stagger="yes"), "stagger"),
 ])
 def test_no_silent_coercion(build, field: str) -> None:
     """Class 4: strings, bools and floats are refused, not coerced into other types."""
@@ -268,8 +279,8 @@ def _bool_step(name: str, env: object) -> None:
 
 @pytest.mark.parametrize("name", ["parallel", "fleet", "single", "vector", "sb3"])
 def test_bool_actions_refused_by_every_view(name: str) -> None:
-    """Class 5: bool arrays were accepted by two views and refused by the third."""
-    env = _views()[name]
+    """Class 5: bool arrays are refused by every view."""
+    env = _vec_env("line", 2) if name == "sb3" else _views()[name]
     with pytest.raises(ValueError, match=r"action.* must be a real numeric array .*bool arrays "
                                          r"are refused"):
         _bool_step(name, env)
