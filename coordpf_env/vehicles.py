@@ -111,8 +111,9 @@ def _fields(model: Any, names: tuple[str, ...]) -> str:
     return ", ".join(f"{type(model).__name__}.{n} = {getattr(model, n)!r}" for n in names)
 
 
-def _culprit(model: Any, names: tuple[str, ...]) -> str:
-    """Of ``names``, the field furthest (in log ratio) from the model's default."""
+def _culprit(model: Any, names: tuple[str, ...]) -> str | None:
+    """Of ``names``, the field furthest (in log ratio) from the model's default (None
+    when every one is at its default)."""
     defaults: dict[str, float] = {f.name: float(f.default)  # type: ignore[arg-type]
                                   for f in dataclasses.fields(model)}
 
@@ -124,7 +125,8 @@ def _culprit(model: Any, names: tuple[str, ...]) -> str:
             return math.inf
         return abs(math.log(value / default))
 
-    return max(names, key=departure)
+    name = max(names, key=departure)
+    return name if departure(name) > 0.0 else None
 
 
 def _perron(m: list[list[float]]) -> float:
@@ -178,7 +180,7 @@ class VehicleModel:
                                     (b.sway, "sway speed [m/s]", stiff.speed_fields),
                                     (b.yaw_rate, "yaw rate [rad/s]", stiff.yaw_fields)):
             if not bound <= MOTION_MAX:  # NaN too
-                name = _culprit(self, fields)
+                name = _culprit(self, fields) or fields[0]
                 raise V.fail(f"{cls}.{name}", getattr(self, name),
                              f"gives a {what} bound of {bound:.4g} (motion_bounds), beyond "
                              f"the largest {MOTION_MAX:g} a scenario carries; set by "
@@ -188,9 +190,11 @@ class VehicleModel:
             need = math.ceil(stiff.rate * dt / RK4_STEP_MAX)
             hint = (f"raise Scenario.substeps to {need} or more" if need <= V.SUBSTEPS_MAX
                     else "choose a slower vehicle")
-            name = _culprit(self, stiff.fields)
-            raise V.fail(f"{cls}.{name}", getattr(self, name),
-                         f"makes the velocity dynamics too fast for RK4 at the sub-step "
+            culprit = _culprit(self, stiff.fields)  # None: the model's defaults: the step
+            where, value = ((f"{cls}.{culprit}", getattr(self, culprit)) if culprit
+                            else ("Scenario.dt", dt))
+            raise V.fail(where, value,
+                         f"makes {cls}'s velocity dynamics too fast for RK4 at the sub-step "
                          f"h = dt / substeps = {h:g} s: their fastest rate inside the motion "
                          f"bounds is {stiff.rate:.4g} 1/s (largest term {stiff.term} = "
                          f"{stiff.term_rate:.4g} 1/s, with {_fields(self, stiff.fields)}) and "

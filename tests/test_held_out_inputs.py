@@ -51,8 +51,10 @@ REFUSED = [
      "1000000.0"),
     ("AUV torque_max at its upper bound", AUV, AUV3DOF(torque_max=1e6), {},
      "AUV3DOF.torque_max", "1000000.0"),
-    ("AUV dt 10", AUV, AUV3DOF(), {"dt": 10.0, "k1": 0.2, "horizon": 200.0}, "AUV3DOF.",
-     "raise Scenario.substeps to 46"),
+    ("AUV dt 10", AUV, AUV3DOF(), {"dt": 10.0, "k1": 0.2, "horizon": 200.0},
+     "Scenario.dt = 10.0", "raise Scenario.substeps to 46"),
+    ("AUV dt 0.5", AUV, AUV3DOF(), {"dt": 0.5}, "Scenario.dt = 0.5",
+     "raise Scenario.substeps to 3"),
 ]
 
 
