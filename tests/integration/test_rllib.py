@@ -161,6 +161,22 @@ def test_train_rllib_writes_a_run_folder_that_eval_reads(ray_session, tmp_path: 
 
 @needs_ray
 @pytest.mark.slow
+def test_a_relative_out_trains_evaluates_and_loads(ray_session, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """RLlib checkpoints are URIs: a relative --out is resolved, so the run's own evaluation,
+    ``load_policy`` and ``coordpf eval`` of the relative path work."""
+    from agents.policies import load_policy
+
+    monkeypatch.chdir(tmp_path)
+    run = rt.train_rllib(rt.resolve_config(**TINY), "runs/rel", quiet=True)
+    assert run == (tmp_path / "runs" / "rel").resolve() and (run / "eval.json").is_file()
+    assert load_policy("runs/rel", "paper").shared
+    with pytest.raises(ValueError, match="is not empty"):
+        rt.train_rllib(rt.resolve_config(**TINY), "runs/rel", quiet=True)
+
+
+@needs_ray
+@pytest.mark.slow
 def test_cli_per_vehicle_with_one_env_runner(ray_session, tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     """``coordpf train rllib --policy-mode per-vehicle --env-runners 1``, then ``coordpf eval``."""
