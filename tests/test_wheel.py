@@ -97,7 +97,13 @@ def test_every_config_the_trainer_names_exists() -> None:
 
 @pytest.mark.slow
 def test_built_wheel_holds_every_tracked_package_file(tmp_path: Path) -> None:
-    pytest.importorskip("build")
+    build = pytest.importorskip("build")
+    if not hasattr(build, "ProjectBuilder"):  # e.g. a checkout's build/ folder on sys.path
+        pytest.skip("the 'build' package (python -m build, the [dev] extra) is not installed")
+    setuptools = pytest.importorskip("setuptools")
+    if int(setuptools.__version__.split(".")[0]) < 77:
+        pytest.skip(f"building without isolation needs setuptools >= 77 ([build-system]), "
+                    f"this environment has {setuptools.__version__}")
     src = tmp_path / "src"
     for f in _tracked():
         (src / f).parent.mkdir(parents=True, exist_ok=True)
