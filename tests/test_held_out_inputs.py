@@ -18,9 +18,11 @@ import pytest
 
 from baselines.envs import single_vehicle_env
 from coordpf_env.conditions import LINK_IN_FLIGHT_MAX, Conditions, Link, VortexCurrent
+from coordpf_env.core import SWAY, R, V
 from coordpf_env.env import parallel_env
 from coordpf_env.gym_env import FleetEnv
 from coordpf_env.scenario import SCENARIOS, FixedStart, get_scenario
+from coordpf_env.task import FleetTask
 from coordpf_env.vector import FleetVectorEnv
 from coordpf_env.vehicles import AUV3DOF, RK4_STEP_MAX, DynamicUnicycle, auv_rates
 
@@ -210,3 +212,34 @@ def test_action_from_command_refuses_non_finite(view: str, accel: object, yaw: o
     with pytest.raises(ValueError, match=f"action_from_command {named} = .*must be finite"):
         env.action_from_command(accel, yaw)
     np.testing.assert_allclose(env.action_from_command(0.5, -5.0), [0.5, -1.0])
+
+
+@pytest.mark.parametrize("preset, over", [
+    (AUV, {"vehicle": AUV3DOF(mass=1e-3)}),
+    (AUV, {"dt": 0.2}),
+    (UNI, {"vehicle": _unicycle_at(0.99 * RK4_STEP_MAX)}),
+    (UNI, {"vehicle": DynamicUnicycle(mass=200.0, inertia=20.0), "dt": 1.0}),
+], ids=["AUV of 1 g dry mass", "REMUS at 0.2 s", "unicycle at the rule's edge",
+        "heavy robot at 1 s"])
+def test_accepted_vehicles_stay_inside_their_bounds(preset: str, over: dict) -> None:
+    """What the rule accepts, RK4 carries: under bang-bang inputs held for random spans,
+    the raw surge, sway and yaw rate stay inside the boxes the env declares."""
+    sc = get_scenario(preset, corridor=1000.0, **over)
+    task = FleetTask(sc, 8)
+    core = task.core
+    rng = np.random.default_rng(4)
+    state, _, _ = task.reset(rng)
+    action = rng.choice([-1.0, 1.0], (8, sc.n_vehicles, 2))
+    for _ in range(400):
+        flip = rng.random((8, sc.n_vehicles, 1)) < 0.05
+        action = np.where(flip, -action, action)
+        res = task.step(state, action)
+        q = res.state.q
+        assert np.isfinite(q).all()
+        lo, hi = core.surge_range
+        assert np.all((q[V] >= lo) & (q[V] <= hi))
+        assert np.all(np.abs(q[R]) <= core.model_bounds["r"])
+        if "sway" in core.model_bounds:
+            assert np.all(np.abs(q[SWAY]) <= core.model_bounds["sway"])
+        state = res.state
+        core.reset_worlds(state, res.terminated | res.truncated, rng)
