@@ -201,10 +201,14 @@ def _check_user_layer(where: str, over: Mapping[str, Any], algorithm: str | None
                          f"command's, coordpf train {algorithm}")
     if where.startswith("--set"):
         for key in sorted(set(over) & {k for k, v in flags.items() if v is not None}):
-            if key != "algorithm":
-                flag = f"--{key.replace('_', '-')}"
-                raise ValueError(f"{where}: {key} is also given by {flag} "
-                                 f"{_shown(flags[key])}; give it once")
+            given = flags[key]
+            if key == "algorithm" or (isinstance(given, Mapping) and isinstance(over[key], Mapping)
+                                      and not set(given) & set(over[key])):
+                continue  # another entry of the same section (--residual, residual.scale)
+            flag = f"--{key.replace('_', '-')}"
+            shown = given.get("policy") if isinstance(given, Mapping) else given
+            raise ValueError(f"{where}: {key} is also given by {flag} {_shown(shown)}; "
+                             "give it once")
 
 
 def _shown(value: Any) -> str:

@@ -300,3 +300,16 @@ def test_eval_runs_an_ideal_world_model_on_a_link_scenario(capsys) -> None:
     assert cli.main(["eval", "--policy", "ppo", "--scenario", "paper_lossy",
                      "--episodes", "1"]) == 0
     assert "formation_rms" in capsys.readouterr().out
+
+
+def test_set_and_flags_of_one_section() -> None:
+    """``--residual lyapunov --set residual.scale=0.5`` sets two entries of one section
+    (accepted); ``--set residual.policy=...`` beside ``--residual`` sets one twice."""
+    from agents.train import load_config
+
+    cfg = load_config("paper", None, ["residual.scale=0.5"], algorithm="sac",
+                      residual={"policy": "lyapunov"})
+    assert cfg["residual"]["policy"] == "lyapunov" and cfg["residual"]["scale"] == 0.5
+    with pytest.raises(ValueError, match="residual is also given by --residual lyapunov"):
+        load_config("paper", None, ["residual.policy=lyapunov"], algorithm="sac",
+                    residual={"policy": "lyapunov"})
