@@ -1,7 +1,7 @@
 """Tuned policy specs: the gains a search found for one classical policy on one scenario, as data.
 
 A tuned spec is a JSON file (:data:`FORMAT`) written by ``coordpf tune``
-(:mod:`baselines.tuning`) and read wherever a policy spec is accepted, as
+(:mod:`benchmarks.tuning`) and read wherever a policy spec is accepted, as
 ``POLICY@FILE``:
 
 - ``lyapunov@tuned/lyapunov/paper.json``: the S5 law (backstepping on it for the S9

@@ -16,7 +16,8 @@ COMMANDS = {
     "train": ("agents.train", "train PPO: SB3 ([rl] extra) or RLlib ([ray] extra)"),
     "eval": ("agents.evaluate", "evaluate a policy with the S7 metrics"),
     "bench": ("benchmarks.suite", "the formation-error benchmark suite"),
-    "tune": ("baselines.tuning", "tune a classical policy's gains per scenario (Optuna, Ray Tune)"),
+    "tune": ("benchmarks.tuning",
+             "tune a classical policy's gains per scenario (Optuna, Ray Tune)"),
 }
 
 

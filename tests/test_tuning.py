@@ -45,7 +45,7 @@ def test_conditioned_training_cases_share_their_base_starts() -> None:
 
 pytest.importorskip("optuna", reason="the [tune] extra (optuna) is not installed")
 
-from baselines.tuning import Objective, find_scenario, main, search_local  # noqa: E402
+from benchmarks.tuning import Objective, find_scenario, main, search_local  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("ray.tune", reason="ray[tune] (the [ray] extra) is not installed")
 pytest.importorskip("optuna", reason="the [tune] extra (optuna) is not installed")
 
-from baselines.tuning import Objective, search_local, search_ray  # noqa: E402
+from benchmarks.tuning import Objective, search_local, search_ray  # noqa: E402
 
 
 def test_ray_tune_reproduces_the_local_search_on_one_node() -> None:
