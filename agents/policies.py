@@ -11,10 +11,17 @@ here, so they accept the same names:
   (:mod:`baselines.ilos`; recurrent: its integrators are the policy state), with the
   scenario's control period and limits; ``"ilos:delta=5,sigma=0.3"`` overrides
   :class:`~baselines.ilos.ILOSGains`.
+- ``"lyapunov@FILE"``, ``"ilos@FILE"``: the gains of a tuned spec file written by
+  ``coordpf tune`` (:mod:`baselines.tuned`); ``"lyapunov@DIR"`` takes the scenario's own
+  file of a directory of them, ``"lyapunov@tuned"`` the shipped ones.
+- ``"mpc"``: nonlinear model predictive control (:mod:`baselines.mpc`, the ``[mpc]``
+  extra), ``"mpc:current=blind,horizon=3"`` overrides its
+  :class:`~baselines.mpc.MPCSettings`; it reads the simulator state beside the
+  observation (``attach``), which ``coordpf eval`` and ``coordpf bench`` provide.
 - ``"zero"``: zero commands; ``"random"`` (``"random:seed=3"``): uniform actions.
 - ``"ppo"``: the shipped policy :data:`PRETRAINED` (v0); the shipped v1 policies of
-  :data:`SHIPPED` by name (``"residual_ppo_v1"``: residual PPO on the reference law,
-  issue 14; ``"residual_ppo_v1_conditions"``: the same under the S8 current, noise and
+  :data:`SHIPPED` by name (``"residual_ppo_v1"``: residual PPO on the reference law
+  (training recipe v1); ``"residual_ppo_v1_conditions"``: the same under the S8 current, noise and
   lag presets; ``"residual_ppo_v1_link"``: on the lossy-link layout, ``paper_lossy`` and
   ``paper_harsh``; ``"residual_ppo_v1_auv"``: on backstepping for ``paper_auv`` in a
   0.2 m/s cross current, recurrent through its integral feature; each folder's README
@@ -50,11 +57,13 @@ from agents.residual import Residual
 from agents.run_folder import (
     BEST_DIR,
     MODEL_DIR,
+    STATE_FILE,
     NormalizerStats,
     RunFolderError,
     is_legacy,
     is_state,
     read_state,
+    run_config,
 )
 from coordpf_env.observation import MINIMAL_DIM, observation_names
 from coordpf_env.policy import Policy, RandomPolicy, ZeroPolicy
@@ -76,7 +85,7 @@ SHIPPED: dict[str, FsPath] = {
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"
 LEGACY_BEST_FILE = "best_model.zip"
-NAMED = ("lyapunov", "ilos", "zero", "random", "ppo")
+NAMED = ("lyapunov", "ilos", "mpc", "zero", "random", "ppo")
 TRUST_HINT = ("loading it unpickles objects stored in its files, which can run arbitrary code: "
               "pass --trust only for files you made or trust, or convert them once with "
               "'python -m agents.convert_legacy SRC DST --trust'")
@@ -88,8 +97,23 @@ def resolve_spec(spec: str) -> str:
 
 
 def needs_rl(spec: str) -> bool:
-    """Whether a spec names a trained policy (needing the ``[rl]`` extra to load)."""
-    return spec in SHIPPED or spec.partition(":")[0] not in NAMED
+    """Whether a spec names a trained policy (needing an extra to load)."""
+    return spec in SHIPPED or spec.partition(":")[0].partition("@")[0] not in NAMED
+
+
+def needed_modules(spec: str) -> tuple[str, ...]:
+    """The packages loading ``spec`` imports: none for a named controller (or a path that
+    does not exist), ray and torch for a ``coordpf train rllib`` run folder (the ``[ray]``
+    extra), torch and stable-baselines3 for every other trained policy (``[rl]``)."""
+    from agents.rllib_policy import is_rllib_run
+
+    if not needs_rl(spec):
+        return ()
+    if spec not in SHIPPED and not FsPath(spec).exists():
+        return ()  # loading says "no such file or directory", not "install torch"
+    if spec not in SHIPPED and is_rllib_run(spec):
+        return ("ray", "torch")
+    return ("torch", "stable_baselines3")
 
 
 def vecnormalize_file(model_path: FsPath) -> FsPath:
@@ -116,6 +140,7 @@ class TrainedPolicy:
             ``VecNormalize`` in training), or None when the run did not normalise.
         source: where it was loaded from (for messages).
         num_timesteps: training steps behind the weights, when known.
+        layout: the names of the observation columns it was trained on, when known.
         residual: for a residual run, its spec bound to the scenario's reference
             (:class:`agents.residual.Residual`): the action is then the composition.
             With the integral feature the policy is recurrent: its state is the rows'
@@ -126,8 +151,11 @@ class TrainedPolicy:
     """
 
     def __init__(self, model: Any, obs_normalizer: Any = None, source: str = "",
-                 num_timesteps: int | None = None, residual: Residual | None = None) -> None:
+                 num_timesteps: int | None = None, residual: Residual | None = None,
+                 layout: tuple[str, ...] | None = None) -> None:
         self.model = model
+        #: the observation columns the policy reads, by name (None: unknown, width only)
+        self.layout = layout
         self.obs_normalizer = obs_normalizer  # normalize_obs never updates its statistics
         self.source = source
         self.num_timesteps = num_timesteps
@@ -283,6 +311,16 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
     if state_dir is not None:
         state = read_state(state_dir)
         spec = state.residual
+        try:
+            record = run_config(state_dir)
+        except RunFolderError:
+            record = {}  # evaluating needs only the state; config.json adds checks
+        if isinstance(record.get("config"), dict) and "residual" in record["config"] \
+                and record["config"]["residual"] != state.meta.get("residual"):
+            raise RunFolderError(
+                f"{str(state_dir / STATE_FILE)!r}: residual {state.meta.get('residual')!r} "
+                f"differs from the run's config.json ({record['config']['residual']!r}); "
+                "the state has been edited")
         residual = None
         if spec is not None:
             if scenario is None:
@@ -291,7 +329,7 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
                                      "which needs the scenario (load_policy(spec, scenario))")
             residual = Residual(spec, get_scenario(scenario))
         return TrainedPolicy(state.build_policy(), state.normalizer, str(state_dir),
-                             state.num_timesteps, residual)
+                             state.num_timesteps, residual, state_layout(state.meta, record))
     if is_legacy(p):
         if not trust:
             raise RunFolderError(f"{str(p)!r} is a legacy SB3 run folder/model (pickles): "
@@ -301,6 +339,44 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
     raise RunFolderError(f"no PPO model at {str(p)!r}: expected a run folder of coordpf train "
                          f"(with {BEST_DIR}/ or {MODEL_DIR}/), one of its states, or a legacy "
                          "model .zip")
+
+
+def state_layout(meta: dict[str, Any], record: dict[str, Any]) -> tuple[str, ...] | None:
+    """The observation layout (column names) a state's policy reads: its state.json's
+    ``observation_names``, else the layout of its run's training config (config.json),
+    else None (unknown: only the width can be checked)."""
+    if isinstance(meta.get("observation_names"), list):
+        return tuple(meta["observation_names"])
+    cfg = record.get("config")
+    if not isinstance(cfg, dict):
+        return None
+    from agents.train import layout_of
+
+    try:
+        return layout_of({"curriculum": None, "minimal_obs": False, **cfg})
+    except (ValueError, KeyError, TypeError):
+        return None
+
+
+def check_layout(policy: Any, spec: str, scenario: Scenario) -> None:
+    """Refuse a policy whose observation layout (by name) is not the leading columns of
+    ``scenario``'s (full or minimal): equal widths with other columns are refused too."""
+    layout = getattr(policy, "layout", None)
+    if layout is None:
+        return
+    for minimal in (False, True):
+        names = observation_names(scenario, minimal)
+        if names[:len(layout)] == layout:
+            return
+    names = observation_names(scenario, bool(getattr(policy, "minimal_obs", False)))
+    at = next((i for i, (a, b) in enumerate(zip(layout, names, strict=False)) if a != b),
+              min(len(layout), len(names)))
+    theirs = layout[at] if at < len(layout) else "nothing"
+    ours = names[at] if at < len(names) else "nothing"
+    raise ValueError(f"trained model {spec!r} reads the observation layout "
+                     f"[{', '.join(layout)}]; scenario {scenario.name!r} observes "
+                     f"[{', '.join(names)}]: column {at} is {theirs!r} for the model, {ours!r} "
+                     "in the scenario")
 
 
 def _parse_params(text: str, spec: str) -> dict[str, str]:
@@ -347,6 +423,23 @@ def _gains(spec: str, cls: type[_G], params: dict[str, str]) -> _G:
         raise ValueError(f"policy spec {spec!r}: {err}") from None
 
 
+def _load_tuned(policy: str, path: str, scenario: Scenario) -> Policy:
+    """``POLICY@PATH``: the tuned spec file for ``scenario`` (:mod:`baselines.tuned`), checked
+    and loaded as the inline spec of its gains."""
+    from baselines.ilos import ILOSGains
+    from baselines.lyapunov import LyapunovGains
+    from baselines.tuned import gains_of, inline_spec, read_spec, spec_file
+
+    file = spec_file(policy, path, scenario.name)
+    doc = read_spec(file, policy)
+    cls = LyapunovGains if policy == "lyapunov" else ILOSGains
+    gains = gains_of(doc, tuple(f.name for f in dataclasses.fields(cls)), str(file))
+    try:
+        return load_policy(inline_spec(policy, gains), scenario)
+    except ValueError as err:
+        raise ValueError(f"tuned spec {str(file)!r}: {err}") from None
+
+
 def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = False) -> Policy:
     """The policy named by ``spec`` for ``scenario`` (see the module docstring).
 
@@ -362,6 +455,11 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
     if not isinstance(spec, str) or not spec:
         raise fail("policy spec", spec, "must be a non-empty string")
     sc = get_scenario(scenario)
+    from baselines.tuned import split_spec
+
+    tuned = split_spec(spec)
+    if tuned is not None:
+        return _load_tuned(*tuned, sc)
     name, _, params_text = spec.partition(":")
     if name in NAMED and name != "ppo":
         params = _parse_params(params_text, spec)
@@ -381,6 +479,10 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
             from baselines.ilos import ILOSGains, ilos_policy
 
             return ilos_policy(sc, _gains(spec, ILOSGains, params))
+        if name == "mpc":
+            from baselines.mpc import mpc_policy
+
+            return mpc_policy(sc, params, spec)
         if name == "zero":
             if params:
                 raise ValueError(f"policy spec {spec!r}: 'zero' takes no parameters")
@@ -394,8 +496,8 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
     path = FsPath(resolve_spec(spec))
     if not path.exists():
         raise ValueError(f"policy {spec!r}: no such file or directory (a policy is one of "
-                         f"{sorted(set(NAMED) | set(SHIPPED))}, optionally 'lyapunov:gamma=0.1' "
-                         "or 'ilos:delta=5', or a training run folder)")
+                         f"{sorted(set(NAMED) | set(SHIPPED))}, optionally 'lyapunov:gamma=0.1', "
+                         "'ilos:delta=5' or 'lyapunov@tuned', or a training run folder)")
     # --- a coordpf train rllib run folder (its marker file): agents.rllib_policy
     from agents.rllib_policy import is_rllib_run, load_rllib
 
@@ -408,6 +510,7 @@ def load_policy(spec: str, scenario: str | Scenario = "paper", trust: bool = Fal
         return rllib
     # --- end rllib
     policy = load_ppo(path, trust=trust, scenario=sc)
+    check_layout(policy, spec, sc)
     full, minimal = (len(observation_names(sc)), len(observation_names(sc, minimal=True)))
     if policy.obs_dim not in (full, minimal):  # the scenario's layout (S8d, S9 extras)
         raise ValueError(f"trained model {spec!r} has observation dimension {policy.obs_dim}; "

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from coordpf_env.validate import show
+from coordpf_env.validate import check_finite, show
 from coordpf_env.vehicles import Kinematic
 
 if TYPE_CHECKING:
@@ -39,6 +39,14 @@ def normalised_action(c0: ArrayLike, c1: ArrayLike, scale: tuple[float, float]) 
     [-1, 1]: each divided by its ``scale`` (:func:`input_scale`), then clipped."""
     act = np.stack([np.divide(c0, scale[0]), np.divide(c1, scale[1])], axis=-1)
     return np.clip(act, -1.0, 1.0).astype(np.float32)
+
+
+def from_command(accel: Any, yaw_rate: Any, scenario: Scenario) -> np.ndarray:
+    """A view's ``action_from_command``: the physical commands of ``scenario``'s vehicle,
+    each finite (a ValueError naming it otherwise), as normalised actions (clipped)."""
+    accel = check_finite("action_from_command accel", accel)
+    yaw_rate = check_finite("action_from_command yaw_rate", yaw_rate)
+    return normalised_action(accel, yaw_rate, input_scale(scenario))
 
 
 def _holds_bool(value: Any) -> bool:

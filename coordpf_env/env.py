@@ -19,7 +19,7 @@ from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 
 from coordpf_env import reward as _reward_module
-from coordpf_env.actions import ACTION_DIM, check_action, input_scale, normalised_action
+from coordpf_env.actions import ACTION_DIM, check_action, from_command
 from coordpf_env.core import PSI, V, X, Y
 from coordpf_env.infos import add_detail, info_table
 from coordpf_env.observation import MINIMAL_DIM, OBS_FIELDS
@@ -27,7 +27,7 @@ from coordpf_env.paths import wrap_to_pi
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
 from coordpf_env.scenario import SCENARIOS, Scenario, get_scenario
 from coordpf_env.task import FleetTask, StepResult
-from coordpf_env.validate import check_seed
+from coordpf_env.validate import check_options, check_seed
 from coordpf_env.vehicles import MODELS
 from coordpf_env.view import TaskView, agent_ids, check_flag, resolve_scenario
 
@@ -123,7 +123,8 @@ class CoordPFParallelEnv(TaskView, ParallelEnv):
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         """Start an episode. ``seed`` (None or an int >= 0) re-seeds the env's one generator;
-        ``options`` is unused."""
+        ``options`` (None or a dict) is unused."""
+        check_options(options)
         seed = check_seed(seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
@@ -253,7 +254,7 @@ class CoordPFParallelEnv(TaskView, ParallelEnv):
         Use it to drive the env with a controller that outputs physical commands:
         ``env.step({a: env.action_from_command(acc[i], r[i]) for i, a in enumerate(env.agents)})``.
         """
-        return normalised_action(accel, yaw_rate, input_scale(self.scenario))
+        return from_command(accel, yaw_rate, self.scenario)
 
 
 def parallel_env(scenario: str | Scenario = "paper", **kwargs: Any) -> CoordPFParallelEnv:

@@ -33,15 +33,14 @@ from coordpf_env.actions import (
     ACTION_DIM,
     check_action,
     check_finite_rows,
-    input_scale,
-    normalised_action,
+    from_command,
 )
 from coordpf_env.infos import add_detail, fleet_infos, vehicle_infos
 from coordpf_env.policy import Policy
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
 from coordpf_env.scenario import Scenario
 from coordpf_env.task import StepResult
-from coordpf_env.validate import Integer, check, check_seed
+from coordpf_env.validate import Integer, check, check_options, check_seed
 from coordpf_env.view import TaskView, check_flag
 
 
@@ -120,7 +119,7 @@ class _TaskView(TaskView, gym.Env[np.ndarray, np.ndarray]):
     def action_from_command(self, accel: Any, yaw_rate: Any) -> np.ndarray:
         """Normalised action(s) (..., 2) float32 for physical commands (S1: a [m/s^2],
         r [rad/s]; S9: force [N], torque [N m]), clipped to the box."""
-        return normalised_action(accel, yaw_rate, input_scale(self.scenario))
+        return from_command(accel, yaw_rate, self.scenario)
 
 
 class FleetEnv(_TaskView):
@@ -154,6 +153,7 @@ class FleetEnv(_TaskView):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
+        check_options(options)
         obs = self._reset_task(seed)
         return obs[0].ravel(), self._info(None)
 
@@ -220,6 +220,7 @@ class SingleVehicleEnv(_TaskView):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
+        check_options(options)
         obs = self._reset_task(seed)
         self._others_state = None
         self._others_start[:] = True  # the others' next predict starts their episode

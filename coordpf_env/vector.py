@@ -50,7 +50,7 @@ from coordpf_env.infos import fleet_infos, vector_layout, vehicle_infos
 from coordpf_env.policy import Policy
 from coordpf_env.scenario import Scenario
 from coordpf_env.task import StepResult
-from coordpf_env.validate import WORLDS_MAX, Choice, Integer, check, check_seed, fail
+from coordpf_env.validate import WORLDS_MAX, Choice, Integer, check, check_options, check_seed, fail
 from coordpf_env.view import Seeds, TaskView, WorldBatch, check_flag
 
 __all__ = ["FleetVectorEnv", "Seeds", "SingleVehicleVectorEnv", "WorldBatch"]
@@ -116,6 +116,7 @@ class _TaskVectorEnv(TaskView, VectorEnv):
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Restart every sub-env; ``seed``: None, an int (sub-env i gets seed + i) or a list."""
+        check_options(options)
         seeds = _vector_seeds(seed, self.num_envs)
         if isinstance(seed, int | np.integer):
             super().reset(seed=int(seed))

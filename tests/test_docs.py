@@ -9,6 +9,11 @@ from pathlib import Path
 
 import pytest
 
+from tests.sources import REPO
+
+if REPO is None:
+    pytest.skip("needs the repository checkout's docs/, README.md (the tests run from a copy "
+                "beside an installed wheel)", allow_module_level=True)
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 

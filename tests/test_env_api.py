@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import types
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +27,7 @@ from coordpf_env.infos import INFO_KEYS, info_table
 from coordpf_env.observation import MINIMAL_DIM, OBS_DIM, OBS_NAMES
 from coordpf_env.registration import PETTINGZOO_ID, PETTINGZOO_REGISTRY, register_envs
 from coordpf_env.scenario import SCENARIOS
+from tests.sources import repo_file
 
 PRESETS = sorted(SCENARIOS)
 
@@ -165,7 +165,7 @@ def test_docstring_sections_and_observation_table() -> None:
     for key in INFO_KEYS:  # the infos table, assembled from coordpf_env.infos
         assert f"| `{key}` |" in doc
     # the site's environment page renders both tables from this code at build time
-    page = (Path(__file__).resolve().parents[1] / "docs" / "environment.md").read_text()
+    page = repo_file("docs", "environment.md").read_text()
     assert "```{coordpf-table} infos\n" in page
     assert "```{coordpf-table} observation\n:scenario: paper\n" in page
     assert info_table().splitlines()[0] == "| key | type | unit | meaning |"
