@@ -19,6 +19,9 @@ not depend on the worker count, the order or where the jobs ran.
 
 A policy spec is ``lyapunov`` / ``lyapunov:gamma=0.1,k2=2`` (the S5 controller with
 gain overrides), ``ilos`` / ``ilos:delta=5`` (integral LOS, :mod:`baselines.ilos`),
+``lyapunov@tuned`` / ``ilos@FILE`` (tuned gains, :mod:`baselines.tuned`), ``mpc`` /
+``mpc:current=blind`` (the NMPC oracle, :mod:`baselines.mpc`; it reads the simulator
+state too, which :func:`attach_state` gives it),
 ``zero``, ``random`` (seeded per case), ``ppo`` (the shipped :data:`PRETRAINED` policy),
 a training run folder, or ``NAME=RUN1,RUN2,...``: several training seeds of one
 configuration, aggregated as a group (IQM with stratified
@@ -64,11 +67,11 @@ import numpy as np
 
 from agents.policies import (
     PRETRAINED,
-    PPOPolicy,
+    TrainedPolicy,
     fit_layout,
     load_for,
     load_policy,
-    needs_rl,
+    needed_modules,
     resolve_spec,
 )
 from benchmarks import stats
@@ -86,6 +89,7 @@ from benchmarks.report import aggregate, write_cases_csv, write_markdown
 from coordpf_env.commandline import (
     CommandParser,
     check_output_dir,
+    check_ray_address,
     require,
     run_command,
     wants_debug,
@@ -200,8 +204,27 @@ def run_batch(scenario: Scenario, cases: Sequence[Case], policy: Policy,
     policy, case.seed)`` gives.
     """
     task = FleetTask(scenario, len(cases), minimal_obs)
-    return run_episodes(task, policy, _initial_state(task, cases),
+    initial = _initial_state(task, cases)
+    return run_episodes(task, policy, initial, on_step=attach_state(policy, task, initial),
                         who=f"the policy on {scenario.name}")
+
+
+def attach_state(policy: Policy, task: FleetTask, initial: FleetState
+                 ) -> Callable[[Any], None] | None:
+    """For a policy that reads the simulator state beside the observation (it has
+    ``attach(core, state)``, e.g. :class:`baselines.mpc.MPCController`): attach it to the
+    task's worlds from ``initial`` on, and return the episode loop's ``on_step`` that keeps
+    it current; None for every other policy."""
+    attach = getattr(policy, "attach", None)
+    if not callable(attach):
+        return None
+    current = [initial]
+    attach(task.core, lambda: current[0])
+
+    def follow(res: Any) -> None:
+        current[0] = res.state
+
+    return follow
 
 
 @dataclass(frozen=True)
@@ -426,14 +449,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"suite version (default {SUITE_VERSION}, the latest; v1 is "
                         "reproduced byte for byte)")
     p.add_argument("--policy", action="append", default=[], metavar="SPEC",
-                   help="lyapunov[:gamma=0.1,...] | ilos[:delta=5,...] | zero | random | ppo | "
+                   help="lyapunov[:gamma=0.1,...] | ilos[:delta=5,...] | lyapunov@tuned | "
+                        "mpc[:current=blind] | zero | random | ppo | "
                         "RUN_DIR | "
                         "NAME=RUN1,RUN2,... (repeatable; default: lyapunov, "
                         "lyapunov:gamma=0.1 and ppo if shipped)")
     p.add_argument("--floors", action="store_true", help="add the zero and random floors")
     p.add_argument("--reference", default=REFERENCE,
                    help="label of the reference policy (default lyapunov)")
-    p.add_argument("--out", type=FsPath, default=FsPath("bench_out"), help="results folder")
+    p.add_argument("--out", type=FsPath, default=None,
+                   help="results folder (default: bench_out for the full suite of the latest "
+                        "version, bench_out_<suite>[_<version>] otherwise, so no run "
+                        "replaces another's results)")
     p.add_argument("--workers", type=positive_int("--workers"), default=os.cpu_count() or 1,
                    help="worker processes (default: all cores)")
     p.add_argument("--seed", type=_nonneg_int, default=MASTER_SEED,
@@ -455,6 +482,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def default_out(suite: str, version: str) -> FsPath:
+    """The results folder of a run without ``--out``: one per suite and version."""
+    name = "bench_out" + ("" if suite == "full" else f"_{suite}")
+    return FsPath(name + ("" if version == SUITE_VERSION else f"_{version}"))
+
+
 def parse_args(argv: Sequence[str]) -> BenchConfig:
     """Command line -> :class:`BenchConfig` (argparse exits with status 2 on bad input)."""
     parser = build_parser()
@@ -466,18 +499,25 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
     if a.floors:
         specs += [f for f in FLOORS if f not in specs]
     loaded: list[str] = []
+    if a.out is None:
+        a.out = default_out(a.suite, a.suite_version)
     try:
         check_output_dir(a.out)
         if not a.no_figures:
             require(("matplotlib",), "the figures (or pass --no-figures)")
         entries = [parse_policy(s) for s in specs]
         runs = [r for e in entries for r in e.runs]
-        trained = [r for r in runs if needs_rl(r)]
-        if trained:
-            require(("torch", "stable_baselines3"),
-                    f"policy {trained[0]!r}" + ("" if list(a.policy) else " (a default; "
-                                                "choose others with --policy)"))
-        scen = tuple(s.strip() for s in a.scenarios.split(",")) if a.scenarios else None
+        for r in runs:
+            require(needed_modules(r), f"policy {r!r}" + (
+                "" if list(a.policy) else " (a default; choose others with --policy)"))
+        scen = None
+        if a.scenarios is not None:
+            scen = tuple(s.strip() for s in a.scenarios.split(",") if s.strip())
+            if not scen:
+                raise ValueError(f"--scenarios must name at least one scenario, got "
+                                 f"{a.scenarios!r}")
+        if a.ray is not None:
+            check_ray_address(a.ray, "--ray")
         for r in runs:
             if a.suite == "dynamics":  # every policy must act on every vehicle model (S9)
                 suite = build_suite("dynamics", a.seed, 1, scen, a.suite_version)
@@ -489,7 +529,7 @@ def parse_args(argv: Sequence[str]) -> BenchConfig:
                                          f"{name!r}: {exc}") from None
             else:
                 policy = check_spec(r, a.trust)
-            if isinstance(policy, PPOPolicy):
+            if isinstance(policy, TrainedPolicy):
                 loaded.append(f"{r}: {policy.describe()}")
     except ValueError as exc:
         if a.debug:

@@ -37,13 +37,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from coordpf_env import validate as V
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.jit import equation, where
-from coordpf_env.paths import FloatArray
 from coordpf_env.validate import Instance, Number, Optional, Vector, spec, validate_fields
 
 _NONNEG_SPEED = Number(0.0, V.SPEED_MAX, unit="m/s")
@@ -88,9 +88,6 @@ def normals(key: np.ndarray, stream: int, counter: np.ndarray, size: int) -> Flo
     return np.sqrt(-2.0 * np.log(u[:, :size])) * np.cos(2.0 * math.pi * u[:, size:])
 
 
-# stream ids: one per use, so that no two uses share draws
-_S_SENSE, _S_CURRENT, _S_CURRENT0, _S_LINK = 1, 2, 3, 4
-
 
 # --------------------------------------------------------------------------- S8a currents
 # The fields as functions of numbers or arrays: the one home of each field's equation,
@@ -129,8 +126,29 @@ def vortex_velocity(x: FloatArray, y: FloatArray, scale: float, a: float, rc: fl
     return -sign * per_r * dy, sign * per_r * dx
 
 
+@equation
+def field_velocity(kind: int, x: FloatArray, y: FloatArray, speed: FloatArray,
+                   direction: FloatArray, params: np.ndarray, at: int
+                   ) -> tuple[FloatArray, FloatArray]:
+    """w at (x, y) of the field ``kind`` whose :meth:`Current.kernel_params` are
+    ``params[at:]``, (speed, direction) the world's uniform drift: the compiled step's
+    one dispatch on the field."""
+    p = params
+    if kind == SHEAR:
+        return shear_velocity(x, y, p[at], p[at + 1], p[at + 2], p[at + 3], p[at + 4],
+                              p[at + 5], p[at + 6])
+    if kind == VORTEX:
+        return vortex_velocity(x, y, p[at], p[at + 1], p[at + 2], p[at + 3], p[at + 4],
+                               p[at + 5])
+    return uniform_velocity(speed, direction)
+
+
 class Current:
-    """A water velocity field w(x, y, t) in {I} [m/s] (S8a)."""
+    """A water velocity field w(x, y, t) in {I} [m/s] (S8a); uniform unless a field says
+    otherwise (its :meth:`kernel_params` and :meth:`velocity`)."""
+
+    #: how many parameters :meth:`kernel_params` gives (the compiled step's slots)
+    KERNEL_SIZE: ClassVar[int] = 0
 
     def max_speed(self) -> float:
         """An upper bound of |w| [m/s] (for the observation and position bounds)."""
@@ -143,7 +161,7 @@ class Current:
     def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
                  direction: FloatArray) -> tuple[FloatArray, FloatArray]:
         """w at positions (W, N) given this world's (W, 1) drift ``speed``/``direction``."""
-        raise NotImplementedError  # pragma: no cover - abstract
+        return uniform_velocity(speed, direction)
 
 
 @dataclass(frozen=True)
@@ -158,10 +176,6 @@ class ConstantCurrent(Current):
 
     def max_speed(self) -> float:
         return self.speed
-
-    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
-                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return uniform_velocity(speed, direction)
 
 
 @dataclass(frozen=True)
@@ -188,10 +202,6 @@ class GaussMarkovCurrent(Current):
     def max_speed(self) -> float:
         return self.speed + 5.0 * self.speed_std  # 5 sigma: exceeded with probability < 1e-6
 
-    def velocity(self, x: FloatArray, y: FloatArray, speed: FloatArray,
-                 direction: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return uniform_velocity(speed, direction)
-
 
 @dataclass(frozen=True)
 class ShearCurrent(Current):
@@ -205,6 +215,8 @@ class ShearCurrent(Current):
                                                                unit="1/s")))
     origin: tuple[float, float] = field(default=(0.0, 0.0), metadata=spec(_POINT))
     max_flow: float = field(default=1.0, metadata=spec(_NONNEG_SPEED))
+
+    KERNEL_SIZE: ClassVar[int] = 7
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -228,17 +240,18 @@ class ShearCurrent(Current):
 class VortexCurrent(Current):
     """A steady Lamb-Oseen vortex about ``center``: tangential speed
     u(r) = peak * (1 + 1/(2a)) (rc / r) (1 - exp(-a r^2 / rc^2)), a = 1.25643, which
-    peaks at ``peak_speed`` [m/s] at r = ``core_radius`` rc [m]; counter-clockwise
-    unless ``clockwise``."""
+    peaks at ``peak_speed`` [m/s] at r = ``core_radius`` rc [m] (in [0.1, 1e4] m, the
+    range of path sizes); counter-clockwise unless ``clockwise``."""
 
     peak_speed: float = field(default=0.0, metadata=spec(_NONNEG_SPEED))
     center: tuple[float, float] = field(default=(0.0, 0.0), metadata=spec(_POINT))
     core_radius: float = field(default=10.0, metadata=spec(
-        Number(0.0, V.OFFSET_MAX, lo_open=True, unit="m")))
+        Number(V.SIZE_MIN, V.OFFSET_MAX, unit="m")))
     clockwise: bool = field(default=False, metadata=spec(V.Flag()))
 
     #: alpha of the Lamb-Oseen profile: r = rc maximises (1 - exp(-alpha r^2/rc^2)) / r
     ALPHA = 1.25643
+    KERNEL_SIZE: ClassVar[int] = 6
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -304,6 +317,10 @@ class Actuation:
         return self.time_constant > 0.0 or self.rate_max is not None
 
 
+#: Most packets a link's queue may hold in flight (latency / max(period, dt) + 2)
+LINK_IN_FLIGHT_MAX = 10_000
+
+
 @dataclass(frozen=True)
 class Link:
     """S8d: the channel that carries the leader's sigma_1 to each follower.
@@ -334,6 +351,23 @@ class Link:
                              f"must be >= loss / (1 - loss) = {self.loss / (1 - self.loss):.4g} "
                              f"packets for loss = {self.loss} (the bad state cannot be entered "
                              "more often than every packet)")
+
+    def in_flight(self, dt: float) -> int:
+        """Packet slots a link's queue needs at control period ``dt``: packets in flight at
+        most, ceil(latency / gap) + 1 with gap = max(period, dt), and one spare."""
+        gap = max(self.period, dt)
+        return int(math.ceil(self.latency / gap + 1e-9)) + 2
+
+    def check_step(self, dt: float) -> None:
+        """Raise ValueError unless the queue at control period ``dt`` holds at most
+        :data:`LINK_IN_FLIGHT_MAX` packets (its arrays are per world and vehicle)."""
+        n = self.in_flight(dt)
+        if n > LINK_IN_FLIGHT_MAX:
+            gap = max(self.period, dt)
+            raise V.fail("Link.latency", self.latency,
+                         f"keeps {n} packets in flight per link (one every max(period, dt) "
+                         f"= {gap:g} s), more than {LINK_IN_FLIGHT_MAX}: latency must be <= "
+                         f"{(LINK_IN_FLIGHT_MAX - 3) * gap:g} s, or the period longer")
 
     @property
     def transitions(self) -> tuple[float, float]:

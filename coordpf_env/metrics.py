@@ -15,7 +15,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from coordpf_env.paths import FloatArray
+from coordpf_env.arraytypes import FloatArray
 
 #: S7 convergence thresholds (also the "converged" criterion of the tests).
 CONVERGED_Y_E = 0.1  # m
@@ -47,7 +47,7 @@ class Trajectory:
     terminated: bool = False
     truncated: bool = False
     #: the realised operating conditions (S8) at each step boundary, (T+1, N) each, keyed
-    #: as in the infos (:func:`coordpf_env.infos.condition_infos`); empty without them
+    #: as in the infos (:meth:`coordpf_env.infos.InfoSchema.conditions`); empty without them
     conditions: dict[str, FloatArray] = field(default_factory=dict)
 
     @property

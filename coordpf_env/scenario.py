@@ -15,9 +15,8 @@ import dataclasses
 import hashlib
 import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any
 
 from coordpf_env import validate as V
@@ -29,7 +28,7 @@ from coordpf_env.conditions import (
     Link,
     Sensing,
 )
-from coordpf_env.offset import check_offset, min_stretch
+from coordpf_env.offset import OffsetPath, check_offset, min_stretch
 from coordpf_env.paths import (
     Circle,
     Composite,
@@ -277,6 +276,9 @@ class Scenario:
                          f"must exceed the largest reference speed {v_ref_max:.4f} m/s "
                          f"(max (1 - d kappa) max(v1_d) + k_v with v1_d = {self.v1_d!r}, "
                          f"k_v = {self.k_v!r} m/s)")
+        self.vehicle.check_integrable(self.limits.v_max, self.dt, self.substeps)
+        if self.conditions is not None and self.conditions.link is not None:
+            self.conditions.link.check_step(self.dt)
         top = self.vehicle.top_speed()
         if v_ref_max >= top:
             raise V.fail(f"{type(self.vehicle).__name__}.force_max",
@@ -292,6 +294,16 @@ class Scenario:
             if any(not 0.0 <= v <= v_max for v in self.start.speeds):
                 raise V.fail("FixedStart.speeds", self.start.speeds,
                              f"must lie in [0, v_max = {v_max}] m/s")
+            for i, (d, (x, y)) in enumerate(zip(self.offsets, self.start.positions,
+                                                strict=True)):
+                own = OffsetPath(self.path, d, i)
+                foot = own.at_sigma([own.project(x, y)])
+                cross = math.hypot(x - float(foot.x[0]), y - float(foot.y[0]))
+                if cross >= self.corridor:  # the target starts at the projection: s_e = 0
+                    raise V.fail(f"FixedStart.positions[{i}]", (x, y),
+                                 f"starts {cross:.4g} m from vehicle {i}'s path (|y_e| at its "
+                                 f"projection), outside Scenario.corridor = {self.corridor} m: "
+                                 "an episode must start inside the corridor")
         else:
             if self.start.speed[1] > v_max:
                 raise V.fail("RandomStart.speed", self.start.speed,
@@ -319,13 +331,14 @@ class Scenario:
 def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """A JSON-ready description of a scenario (path class name included).
 
-    Fields at their "off" defaults that later versions added (``conditions`` None) are
-    left out, so that the description and :func:`config_hash` of every scenario that
-    existed before them are unchanged.
+    Optional parts at their "off" defaults (``conditions`` None, the kinematic
+    ``vehicle``) are left out: a scenario is described by what it sets, so adding an
+    optional part to the library leaves the description of every scenario without it,
+    and its :func:`config_hash`, as they are.
     """
     out = dataclasses.asdict(scenario)
     if isinstance(scenario.vehicle, Kinematic):
-        del out["vehicle"]  # the default model: config hashes of kinematic scenarios unchanged
+        del out["vehicle"]  # the default model (S1)
     else:
         out["vehicle"] = {"type": type(scenario.vehicle).__name__, **out["vehicle"]}
     out["path"] = {"type": type(scenario.path).__name__, **dataclasses.asdict(scenario.path)}  # type: ignore[call-overload]
@@ -339,9 +352,22 @@ def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     return out
 
 
+def scenario_identity(scenario: Scenario) -> dict[str, Any]:
+    """What identifies a scenario: :func:`scenario_dict` without the computed path
+    fields whose digits depend on the machine (the path class's ``identity_omits``, e.g.
+    a parametric path's quadrature arc length). Every remaining number is declared or
+    correctly rounded arithmetic on declared numbers, so the identity is the same on
+    every IEEE-754 machine, numpy and numba version."""
+    out = scenario_dict(scenario)
+    for name in type(scenario.path).identity_omits:
+        del out["path"][name]
+    return out
+
+
 def config_hash(scenario: Scenario) -> str:
-    """Short, stable digest of a scenario's full configuration."""
-    text = json.dumps(scenario_dict(scenario), sort_keys=True, default=str)
+    """Short digest of a scenario's identity (:func:`scenario_identity`), the same on
+    every machine; benchmark cases and result files are keyed by it."""
+    text = json.dumps(scenario_identity(scenario), sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
@@ -489,12 +515,40 @@ _paper_harsh = _paper_with("paper_harsh", Conditions(
                                direction_std=0.3, time_constant=120.0),
     sensing=PAPER_SENSING, actuation=PAPER_ACTUATION, link=PAPER_LINK))
 
-_PRESETS = {sc.name: sc for sc in (f() for f in (
-    _paper, _line, _circle, _sine, _figure_eight, _racetrack, _fleet5, _waypoints, _varying_speed,
-    _paper_current, _paper_noisy, _paper_lag, _paper_lossy, _paper_harsh, _paper_dynamic,
-    _paper_auv, _auv_pipeline))}  # each preset built once
-#: Named scenario presets (read-only mapping name -> Scenario).
-SCENARIOS: Mapping[str, Scenario] = MappingProxyType(_PRESETS)
+class _Presets(Mapping[str, Scenario]):
+    """The presets by name, each built on first use and kept (building one tabulates its
+    path, so importing the package builds none)."""
+
+    def __init__(self, makers: dict[str, Callable[[], Scenario]]) -> None:
+        self._makers = makers
+        self._built: dict[str, Scenario] = {}
+
+    def __getitem__(self, name: str) -> Scenario:
+        sc = self._built.get(name)
+        if sc is None:
+            sc = self._makers[name]()
+            assert sc.name == name, (sc.name, name)
+            self._built[name] = sc
+        return sc
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._makers
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._makers)
+
+    def __len__(self) -> int:
+        return len(self._makers)
+
+
+#: Named scenario presets (read-only mapping name -> Scenario; each built on first use).
+SCENARIOS: Mapping[str, Scenario] = _Presets({
+    "paper": _paper, "line": _line, "circle": _circle, "sine": _sine,
+    "figure_eight": _figure_eight, "racetrack": _racetrack, "fleet5": _fleet5,
+    "waypoints": _waypoints, "varying_speed": _varying_speed, "paper_current": _paper_current,
+    "paper_noisy": _paper_noisy, "paper_lag": _paper_lag, "paper_lossy": _paper_lossy,
+    "paper_harsh": _paper_harsh, "paper_dynamic": _paper_dynamic, "paper_auv": _paper_auv,
+    "auv_pipeline": _auv_pipeline})
 
 
 def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:
@@ -518,5 +572,5 @@ def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:
 __all__ = [
     "AUV3DOF", "Composite", "DynamicUnicycle", "FixedStart", "Kinematic", "VEHICLE_NAMES",
     "RandomStart", "RewardWeights", "SCENARIOS", "Scenario",
-    "VehicleLimits", "config_hash", "get_scenario", "scenario_dict",
+    "VehicleLimits", "config_hash", "get_scenario", "scenario_dict", "scenario_identity",
 ]

@@ -28,6 +28,7 @@ to the water.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
@@ -35,15 +36,17 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from coordpf_env import validate as V
+from coordpf_env.arraytypes import FloatArray
 from coordpf_env.jit import equation
-from coordpf_env.paths import FloatArray
 from coordpf_env.validate import Number, spec, validate_fields
 
 __all__ = [
     "AUV3DOF",
+    "RK4_STEP_MAX",
     "DynamicUnicycle",
     "Kinematic",
     "MotionBounds",
+    "Stiffness",
     "VEHICLE_NAMES",
     "VehicleModel",
     "as_vehicle",
@@ -51,6 +54,10 @@ __all__ = [
 
 #: Largest mass [kg], inertia [kg m^2], damping coefficient and input bound accepted.
 PHYSICAL_MAX = 1e6
+#: each model's code in the compiled step (:func:`model_rates` dispatches on it)
+KINEMATIC_MODEL, UNICYCLE_MODEL, AUV_MODEL = 0, 1, 2
+#: Largest motion bound (speed [m/s], yaw rate [rad/s]) a dynamic model may have
+MOTION_MAX = 1e6
 
 
 def _positive(unit: str) -> Any:
@@ -78,6 +85,57 @@ class MotionBounds(NamedTuple):
     yaw_accel: float  # |r'| [rad/s^2]
 
 
+#: RK4 is stable on x' = -lambda x for lambda h < 2.785, and on every eigenvalue of the
+#: closed left half-disc |lambda| h <= 2.5 (|R(z)| <= 0.87 there): the rule of the
+#: model's velocity dynamics, as Scenario.K1_STEP_MAX is the target law's
+RK4_STEP_MAX = 2.5
+
+
+class Stiffness(NamedTuple):
+    """The fastest rate of a model's velocity dynamics and what sets it (S9).
+
+    ``rate`` [1/s] bounds the spectral radius of the Jacobian of the velocity rates
+    everywhere inside the motion bounds: it is the Perron root of the entrywise bound of
+    |Jacobian| over the box (rho(J) <= rho(|J|) <= rho(M), Perron-Frobenius). ``term``
+    is the largest entry of M (its formula), ``term_rate`` its value, ``fields`` the
+    model fields in it (the input bounds too: they set the box); ``speed_fields`` and
+    ``yaw_fields`` set the surge and the yaw-rate bounds."""
+
+    rate: float
+    term: str
+    term_rate: float
+    fields: tuple[str, ...]
+    speed_fields: tuple[str, ...]
+    yaw_fields: tuple[str, ...]
+
+
+def _fields(model: Any, names: tuple[str, ...]) -> str:
+    return ", ".join(f"{type(model).__name__}.{n} = {getattr(model, n)!r}" for n in names)
+
+
+def _culprit(model: Any, names: tuple[str, ...]) -> str | None:
+    """Of ``names``, the field furthest (in log ratio) from the model's default (None
+    when every one is at its default)."""
+    defaults: dict[str, float] = {f.name: float(f.default)  # type: ignore[arg-type]
+                                  for f in dataclasses.fields(model)}
+
+    def departure(name: str) -> float:
+        value, default = abs(getattr(model, name)), abs(defaults[name])
+        if value == default:
+            return 0.0
+        if value == 0.0 or default == 0.0:
+            return math.inf
+        return abs(math.log(value / default))
+
+    name = max(names, key=departure)
+    return name if departure(name) > 0.0 else None
+
+
+def _perron(m: list[list[float]]) -> float:
+    """Spectral radius of a nonnegative matrix (its Perron root)."""
+    return float(np.max(np.abs(np.linalg.eigvals(np.array(m, dtype=np.float64)))))
+
+
 class VehicleModel:
     """Base of the models: the rows they add and the scale of their inputs."""
 
@@ -87,14 +145,18 @@ class VehicleModel:
     extra_rows: ClassVar[tuple[str, ...]] = ()
     #: optional observation fields the model's controller needs (S9)
     obs_fields: ClassVar[tuple[str, ...]] = ()
+    #: the model's code in the compiled step (:func:`model_rates`)
+    code: ClassVar[int] = KINEMATIC_MODEL
+    #: the parameters the compiled step reads (attributes, in :func:`model_rates`' order)
+    kernel_fields: ClassVar[tuple[str, ...]] = ()
 
     def input_bounds(self) -> tuple[float, float]:  # pragma: no cover - abstract
         """Physical magnitude of the two normalised action components."""
         raise NotImplementedError
 
     def kernel_params(self) -> list[float]:
-        """The model's parameters as the compiled step reads them (none: kinematic)."""
-        return []
+        """The values of :attr:`kernel_fields`: the model's parameters in the compiled step."""
+        return [float(getattr(self, name)) for name in self.kernel_fields]
 
     def top_speed(self) -> float:
         """Steady forward speed at full forward input (inf for the kinematic model) [m/s]."""
@@ -104,6 +166,46 @@ class VehicleModel:
         """Velocity bounds under any admissible input from |u(0)| <= ``start_speed`` [m/s]
         (a dynamic model's; the kinematic one is bounded by ``Scenario.limits``)."""
         raise NotImplementedError
+
+    def stiffness(self, start_speed: float) -> Stiffness | None:
+        """The fastest rate of the model's velocity dynamics inside its motion bounds
+        (None: the kinematic model has none); see :class:`Stiffness`."""
+        return None
+
+    def check_integrable(self, start_speed: float, dt: float, substeps: int) -> None:
+        """Raise ValueError unless RK4 at the sub-step h = dt / substeps can carry the model
+        (S9): ``rate h <= RK4_STEP_MAX`` for the fastest rate of :meth:`stiffness`, and
+        motion bounds of at most :data:`MOTION_MAX` (so the state, its products and the
+        float32 observation boxes stay finite; unsaturated idealisations fit below it)."""
+        stiff = self.stiffness(start_speed)
+        if stiff is None:
+            return
+        cls = type(self).__name__
+        b = self.motion_bounds(start_speed)
+        for bound, what, fields in ((b.speed, "surge speed [m/s]", stiff.speed_fields),
+                                    (b.sway, "sway speed [m/s]", stiff.speed_fields),
+                                    (b.yaw_rate, "yaw rate [rad/s]", stiff.yaw_fields)):
+            if not bound <= MOTION_MAX:  # NaN too
+                name = _culprit(self, fields) or fields[0]
+                raise V.fail(f"{cls}.{name}", getattr(self, name),
+                             f"gives a {what} bound of {bound:.4g} (motion_bounds), beyond "
+                             f"the largest {MOTION_MAX:g} a scenario carries; set by "
+                             f"{_fields(self, fields)}")
+        h = dt / substeps
+        if not stiff.rate * h <= RK4_STEP_MAX:
+            need = math.ceil(stiff.rate * dt / RK4_STEP_MAX)
+            hint = (f"raise Scenario.substeps to {need} or more" if need <= V.SUBSTEPS_MAX
+                    else "choose a slower vehicle")
+            culprit = _culprit(self, stiff.fields)  # None: the model's defaults: the step
+            where, value = ((f"{cls}.{culprit}", getattr(self, culprit)) if culprit
+                            else ("Scenario.dt", dt))
+            raise V.fail(where, value,
+                         f"makes {cls}'s velocity dynamics too fast for RK4 at the sub-step "
+                         f"h = dt / substeps = {h:g} s: their fastest rate inside the motion "
+                         f"bounds is {stiff.rate:.4g} 1/s (largest term {stiff.term} = "
+                         f"{stiff.term_rate:.4g} 1/s, with {_fields(self, stiff.fields)}) and "
+                         f"rate * h must be <= {RK4_STEP_MAX} (it is {stiff.rate * h:.4g}); "
+                         f"{hint}")
 
 
 @dataclass(frozen=True)
@@ -116,8 +218,22 @@ class Kinematic(VehicleModel):
         raise NotImplementedError("the kinematic model scales by Scenario.limits (a_max, r_max)")
 
 
+class ForceTorqueModel(VehicleModel):
+    """Base of the S9 models driven by a surge force F and a yaw torque N (Gamma), each
+    bounded: |F| <= ``force_max`` [N], |N| <= ``torque_max`` [N m]."""
+
+    force_max: float
+    torque_max: float
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    def input_bounds(self) -> tuple[float, float]:
+        return self.force_max, self.torque_max
+
+
 @dataclass(frozen=True)
-class DynamicUnicycle(VehicleModel):
+class DynamicUnicycle(ForceTorqueModel):
     """Paper eq. 2 with linear damping (SPEC S9): a wheeled robot driven by force and torque.
 
     ``v' = (F - d_v v) / m``, ``r' = (N - d_r r) / I``, |F| <= force_max, |N| <= torque_max.
@@ -134,6 +250,8 @@ class DynamicUnicycle(VehicleModel):
     name: ClassVar[str] = "dynamic_unicycle"
     extra_rows: ClassVar[tuple[str, ...]] = ("r",)
     obs_fields: ClassVar[tuple[str, ...]] = ("r",)
+    code: ClassVar[int] = UNICYCLE_MODEL
+    kernel_fields: ClassVar[tuple[str, ...]] = ("mass", "inertia", "d_v", "d_r")
 
     mass: float = field(default=10.0, metadata=_positive("kg"))
     inertia: float = field(default=0.5, metadata=_positive("kg m^2"))
@@ -141,12 +259,6 @@ class DynamicUnicycle(VehicleModel):
     d_r: float = field(default=0.5, metadata=_positive("kg m^2/s"))
     force_max: float = field(default=20.0, metadata=_positive("N"))
     torque_max: float = field(default=5.0, metadata=_positive("N m"))
-
-    def __post_init__(self) -> None:
-        validate_fields(self)
-
-    def input_bounds(self) -> tuple[float, float]:
-        return self.force_max, self.torque_max
 
     def top_speed(self) -> float:
         return self.force_max / self.d_v
@@ -159,18 +271,22 @@ class DynamicUnicycle(VehicleModel):
         return MotionBounds(speed, 0.0, yaw, (self.force_max + self.d_v * speed) / self.mass,
                             0.0, (self.torque_max + self.d_r * yaw) / self.inertia)
 
+    def stiffness(self, start_speed: float) -> Stiffness:
+        """The Jacobian of (v', r') is diag(-d_v / m, -d_r / I) everywhere: the rates are
+        the inverse time constants of speed and yaw."""
+        terms = [(self.d_v / self.mass, "d_v / mass", ("mass", "d_v")),
+                 (self.d_r / self.inertia, "d_r / inertia", ("inertia", "d_r"))]
+        rate, term, fields = max(terms, key=lambda t: t[0])
+        return Stiffness(rate, term, rate, fields, ("d_v", "force_max"), ("d_r", "torque_max"))
+
     def rates(self, v: FloatArray, r: FloatArray, force: FloatArray, torque: FloatArray
               ) -> tuple[FloatArray, FloatArray]:
         """S9 / paper eq. 2: (v', r') under force F [N] and torque N [N m]."""
-        return unicycle_rates(v, r, force, torque, self.mass, self.inertia, self.d_v, self.d_r)
-
-    def kernel_params(self) -> list[float]:
-        """The parameters of :func:`unicycle_rates`, in order (the compiled step's)."""
-        return [self.mass, self.inertia, self.d_v, self.d_r]
+        return unicycle_rates(v, r, force, torque, *self.kernel_params())
 
 
 @dataclass(frozen=True)
-class AUV3DOF(VehicleModel):
+class AUV3DOF(ForceTorqueModel):
     """Underactuated 3-DOF AUV in the standard manoeuvring form (SPEC S9; module docstring).
 
     Defaults: REMUS 100 from Prestero (2001), "Verification of a six-degree of freedom
@@ -218,6 +334,9 @@ class AUV3DOF(VehicleModel):
     name: ClassVar[str] = "auv3dof"
     extra_rows: ClassVar[tuple[str, ...]] = ("r", "sway")
     obs_fields: ClassVar[tuple[str, ...]] = ("r", "sway", "beta")
+    code: ClassVar[int] = AUV_MODEL
+    kernel_fields: ClassVar[tuple[str, ...]] = ("m_u", "m_v", "m_r", "d_u1", "d_u2", "d_v1",
+                                                "d_v2", "d_r1", "d_r2")
 
     mass: float = field(default=30.48, metadata=_positive("kg"))
     inertia: float = field(default=3.45, metadata=_positive("kg m^2"))
@@ -234,7 +353,7 @@ class AUV3DOF(VehicleModel):
     torque_max: float = field(default=3.0, metadata=_positive("N m"))
 
     def __post_init__(self) -> None:
-        validate_fields(self)
+        super().__post_init__()
         for axis in ("u", "v", "r"):
             lin, quad = getattr(self, f"d_{axis}1"), getattr(self, f"d_{axis}2")
             if lin + quad <= 0.0:
@@ -256,9 +375,6 @@ class AUV3DOF(VehicleModel):
     def m_r(self) -> float:
         """Yaw inertia I_z - N_rdot [kg m^2]."""
         return self.inertia - self.n_rdot
-
-    def input_bounds(self) -> tuple[float, float]:
-        return self.force_max, self.torque_max
 
     def top_speed(self) -> float:
         """Straight-line steady surge speed at F = force_max: d_u(u) = F solved for u."""
@@ -301,6 +417,34 @@ class AUV3DOF(VehicleModel):
             (self.m_u * u * r + d_v[0] * v + d_v[1] * v * v) / self.m_v,
             (g + munk * u * v + d_r[0] * r + d_r[1] * r * r) / self.m_r)
 
+    def stiffness(self, start_speed: float) -> Stiffness:
+        """Entrywise bounds of |d(u', v', r') / d(u, v, r)| over the motion-bounds box
+        (|u| <= U, |v| <= V, |r| <= R): damping slopes d_k1 + 2 d_k2 |x| on the diagonal,
+        the Coriolis and Munk couplings (m_v r, m_v v; m_u r, m_u u; |m_u - m_v| v,
+        |m_u - m_v| u) off it, each over its axis' mass."""
+        b = self.motion_bounds(start_speed)
+        big_u, big_v, big_r = b.speed, b.sway, b.yaw_rate
+        mu, mv, mr, munk = self.m_u, self.m_v, self.m_r, abs(self.m_u - self.m_v)
+        su, sv, sr = ("mass", "x_udot"), ("mass", "y_vdot"), ("inertia", "n_rdot")
+        bu, br = ("force_max",), ("torque_max",)  # they set the box: U, R (and V)
+        terms: list[list[tuple[float, str, tuple[str, ...]]]] = [
+            [((self.d_u1 + 2 * self.d_u2 * big_u) / mu, "(d_u1 + 2 d_u2 |u|) / m_u",
+              (*su, "d_u1", "d_u2", *bu)),
+             (mv * big_r / mu, "m_v |r| / m_u", (*su, "y_vdot", *br)),
+             (mv * big_v / mu, "m_v |v| / m_u", (*su, "y_vdot", *bu, *br))],
+            [(mu * big_r / mv, "m_u |r| / m_v", (*sv, "x_udot", *br)),
+             ((self.d_v1 + 2 * self.d_v2 * big_v) / mv, "(d_v1 + 2 d_v2 |v|) / m_v",
+              (*sv, "d_v1", "d_v2", *bu, *br)),
+             (mu * big_u / mv, "m_u |u| / m_v", (*sv, "x_udot", *bu))],
+            [(munk * big_v / mr, "|m_u - m_v| |v| / m_r", (*sr, "x_udot", "y_vdot", *bu, *br)),
+             (munk * big_u / mr, "|m_u - m_v| |u| / m_r", (*sr, "x_udot", "y_vdot", *bu)),
+             ((self.d_r1 + 2 * self.d_r2 * big_r) / mr, "(d_r1 + 2 d_r2 |r|) / m_r",
+              (*sr, "d_r1", "d_r2", *br))]]
+        rate = _perron([[t[0] for t in row] for row in terms])
+        top = max((t for row in terms for t in row), key=lambda t: t[0])
+        return Stiffness(rate, top[1], top[0], top[2], ("d_u2", "d_u1", "force_max"),
+                         ("d_r2", "d_r1", "torque_max"))
+
     def damping(self, u: FloatArray, v: FloatArray, r: FloatArray
                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(d_u(u), d_v(v), d_r(r)): linear plus quadratic damping [N, N, N m]."""
@@ -315,11 +459,6 @@ class AUV3DOF(VehicleModel):
               torque: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """S9: (u', v', r') under surge force F [N] and yaw torque Gamma [N m]."""
         return auv_rates(u, v, r, force, torque, *self.kernel_params())
-
-    def kernel_params(self) -> list[float]:
-        """The parameters of :func:`auv_rates`, in order (the compiled step's)."""
-        return [self.m_u, self.m_v, self.m_r, self.d_u1, self.d_u2, self.d_v1, self.d_v2,
-                self.d_r1, self.d_r2]
 
 
 # The model equations as functions of numbers or arrays: the one home of S9's rates,
@@ -356,6 +495,21 @@ def auv_rates(u: FloatArray, v: FloatArray, r: FloatArray, force: FloatArray,
     return u_dot, sway_rate(u, v, r, m_u, m_v, d_v1, d_v2), r_dot
 
 
+@equation
+def model_rates(code: int, u: FloatArray, v: FloatArray, r: FloatArray, force: FloatArray,
+                torque: FloatArray, params: np.ndarray, at: int
+                ) -> tuple[FloatArray, FloatArray | float, FloatArray]:
+    """S9: (u', v', r') of the dynamic model ``code`` (:attr:`VehicleModel.code`) whose
+    :meth:`~VehicleModel.kernel_params` are ``params[at:]``; v' = 0 for a model without
+    a sway row. The compiled step's one dispatch on the model."""
+    p = params
+    if code == AUV_MODEL:
+        return auv_rates(u, v, r, force, torque, p[at], p[at + 1], p[at + 2], p[at + 3],
+                         p[at + 4], p[at + 5], p[at + 6], p[at + 7], p[at + 8])
+    u_dot, r_dot = unicycle_rates(u, r, force, torque, p[at], p[at + 1], p[at + 2], p[at + 3])
+    return u_dot, 0.0, r_dot
+
+
 def _steady(lin: float, quad: float, force: float) -> float:
     """Positive root of quad x^2 + lin x = force."""
     if quad == 0.0:
@@ -390,17 +544,17 @@ def _power_balance(lin: float, quad: float, force: float, surplus: float) -> flo
     return hi
 
 
-_MODELS: dict[str, type[VehicleModel]] = {
+#: the models by name (``Scenario(vehicle=...)`` accepts each name: default parameters)
+MODELS: dict[str, type[VehicleModel]] = {
     m.name: m for m in (Kinematic, DynamicUnicycle, AUV3DOF)}
 #: Names accepted by ``Scenario(vehicle=...)`` (each model with its default parameters).
-VEHICLE_NAMES: tuple[str, ...] = tuple(_MODELS)
+VEHICLE_NAMES: tuple[str, ...] = tuple(MODELS)
 #: Spec of ``Scenario.vehicle``: a model instance or one of the names.
-VEHICLE_SPEC = V.AnyOf((V.Instance((Kinematic, DynamicUnicycle, AUV3DOF)),
-                        V.Choice(VEHICLE_NAMES)))
+VEHICLE_SPEC = V.AnyOf((V.Instance(tuple(MODELS.values())), V.Choice(VEHICLE_NAMES)))
 
 
 def as_vehicle(value: VehicleModel | str) -> VehicleModel:
     """A model instance from an instance or a name (default parameters)."""
     if isinstance(value, VehicleModel):
         return value
-    return _MODELS[value]()
+    return MODELS[value]()

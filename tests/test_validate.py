@@ -5,6 +5,7 @@ refused, silent coercion, views that disagree)."""
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import re
 
@@ -12,7 +13,6 @@ import numpy as np
 import pytest
 
 from agents.policies import load_policy
-from agents.vec_env import CoordPFVecEnv
 from baselines.envs import single_vehicle_env
 from baselines.lyapunov import LyapunovGains
 from coordpf_env import validate as V
@@ -31,6 +31,10 @@ from coordpf_env.scenario import (
 from coordpf_env.vector import FleetVectorEnv
 
 PAPER = SCENARIOS["paper"]
+#: the paper's fleet 0.99 m outside its circles (corridor 1 m), leaving them radially at
+#: v_max: the first step ends the episode (a start outside the corridor is refused)
+LEAVING = {"corridor": 1.0, "start": FixedStart(positions=((50.99, 0.0), (57.99, 0.0)),
+                                                headings=(0.0, 0.0), speeds=(2.0, 2.0))}
 
 
 # --------------------------------------------------------------------------- the specs
@@ -158,7 +162,7 @@ def test_largest_accepted_values_stay_finite() -> None:
     """Class 1, the other side: at the upper bounds a rollout is finite, even the forfeit."""
     weights = RewardWeights(*[V.WEIGHT_MAX] * 6)
     sc = get_scenario("paper", reward=weights, dt=0.1, horizon=V.HORIZON_MAX,
-                      corridor=1.0)  # the paper's start lies 7.6 m off: terminates at once
+                      **LEAVING)  # terminates at once
     assert sc.max_steps == V.STEPS_MAX
     env = parallel_env(sc)
     obs, _ = env.reset(seed=0)
@@ -188,10 +192,21 @@ def test_errors_name_field_value_and_what_is_allowed(build, pattern: str) -> Non
         build()
 
 
+def _vec_env(*args: object, **kwargs: object) -> object:
+    """agents.vec_env.CoordPFVecEnv, the SB3 view (skips without the [rl] extra)."""
+    pytest.importorskip("stable_baselines3", reason="the SB3 VecEnv view needs the [rl] extra")
+    from agents.vec_env import CoordPFVecEnv
+
+    return CoordPFVecEnv(*args, **kwargs)
+
+
 def _views() -> dict[str, object]:
-    return {"parallel": parallel_env("line"), "fleet": FleetEnv("line"),
-            "single": single_vehicle_env("line", vehicle=1),
-            "vector": FleetVectorEnv(2, "line"), "sb3": CoordPFVecEnv("line", 2)}
+    """Every view; the SB3 one where stable-baselines3 is installed."""
+    views = {"parallel": parallel_env("line"), "fleet": FleetEnv("line"),
+             "single": single_vehicle_env("line", vehicle=1), "vector": FleetVectorEnv(2, "line")}
+    if importlib.util.find_spec("stable_baselines3") is not None:
+        views["sb3"] = _vec_env("line", 2)
+    return views
 
 
 @pytest.mark.parametrize("seed", [-1, 1.5, "3", True, np.float64(2.0)])
@@ -241,10 +256,10 @@ def test_numpy_numbers_and_arrays_are_accepted_and_stored_as_python() -> None:
     (lambda: load_policy("random:seed=1.5", "line"), "policy spec 'random:seed=1.5': seed"),
     (lambda: load_policy("random:seed=-1", "line"), "policy spec 'random:seed=-1': seed"),
     (lambda: parallel_env("line", minimal_obs=1), "minimal_obs"),
-    (lambda: CoordPFVecEnv("line", stagger="yes"), "stagger"),
+    (lambda: _vec_env("line", stagger="yes"), "stagger"),
 ])
 def test_no_silent_coercion(build, field: str) -> None:
-    """Class 4: strings, bools and floats are no longer coerced into other types."""
+    """Class 4: strings, bools and floats are refused, not coerced into other types."""
     with pytest.raises(ValueError, match=rf"^{re.escape(field)} = "):
         build()
     assert Circle(radius=30.0, clockwise=np.bool_(True)).clockwise is True
@@ -264,8 +279,8 @@ def _bool_step(name: str, env: object) -> None:
 
 @pytest.mark.parametrize("name", ["parallel", "fleet", "single", "vector", "sb3"])
 def test_bool_actions_refused_by_every_view(name: str) -> None:
-    """Class 5: bool arrays were accepted by two views and refused by the third."""
-    env = _views()[name]
+    """Class 5: bool arrays are refused by every view."""
+    env = _vec_env("line", 2) if name == "sb3" else _views()[name]
     with pytest.raises(ValueError, match=r"action.* must be a real numeric array .*bool arrays "
                                          r"are refused"):
         _bool_step(name, env)
@@ -276,7 +291,7 @@ def test_bool_actions_refused_by_every_view(name: str) -> None:
 @pytest.mark.parametrize("end", ["truncated", "terminated"])
 def test_single_world_gym_views_refuse_step_after_the_end(make, end: str) -> None:
     """Class 5: the Gymnasium views kept stepping past the horizon; the ParallelEnv raises."""
-    kwargs = {"horizon": 2 * PAPER.dt} if end == "truncated" else {"corridor": 1.0}
+    kwargs = {"horizon": 2 * PAPER.dt} if end == "truncated" else LEAVING
     env = make(**kwargs)
     zero = np.zeros(env.action_space.shape, np.float32)
     env.reset(seed=0)
