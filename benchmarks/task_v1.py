@@ -117,16 +117,29 @@ def state_of(run: str, state: str) -> str:
     return str(path if path.is_dir() else FsPath(run) / "model")
 
 
+def check_policy_spec(spec: str, scenario: Scenario | None) -> None:
+    """A ``--baseline`` spec loads on the first scenario (ValueError naming it otherwise)."""
+    from agents.policies import load_policy
+
+    try:
+        load_policy(spec, scenario if scenario is not None else "paper")
+    except (ValueError, ImportError) as err:
+        raise ValueError(f"--baseline {spec!r}: {err}") from None
+
+
 def policy_label(label: str, dt: float) -> str:
     return f"{label}@{dt:g}"
 
 
 def evaluate(rungs: Sequence[Rung], scenarios: Sequence[str], cases: int, workers: int,
-             state: str = "best") -> dict[tuple[str, str], np.ndarray]:
+             state: str = "best", baselines: Sequence[str] = BASELINES
+             ) -> dict[tuple[str, str], np.ndarray]:
     """Scores per (row label, scenario, metric) as (runs, cases) arrays.
 
-    Row labels: each rung's name, and ``lyapunov@dt`` / ``ilos@dt`` for every period.
+    Row labels: each rung's name, and ``SPEC@dt`` for every baseline policy spec
+    (``lyapunov`` always among them: the ratios are to it) and every period.
     """
+    baselines = tuple(dict.fromkeys(("lyapunov", *baselines)))
     periods = {(r.dt, r.substeps) for r in rungs}
     jobs: list[Job] = []
     for sname in scenarios:
@@ -135,7 +148,7 @@ def evaluate(rungs: Sequence[Rung], scenarios: Sequence[str], cases: int, worker
         for dt, sub in sorted(periods_here):
             sc = at_period(base, dt, sub)
             cs = held_out(sname, sc, cases)
-            jobs.extend(Job(policy_label(b, dt), 0, b, sc, cs) for b in BASELINES)
+            jobs.extend(Job(policy_label(b, dt), 0, b, sc, cs) for b in baselines)
         for r in rungs:
             sc = at_period(base, r.dt, r.substeps)
             cs = held_out(sname, sc, cases)
@@ -241,6 +254,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--state", default="best", choices=("best", "model"),
                    help="which saved state of each run to evaluate")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--baseline", action="append", default=None, metavar="SPEC",
+                   help="a classical policy spec run beside the rungs at every period "
+                        "(repeatable; default: lyapunov and ilos; e.g. lyapunov@tuned, "
+                        "ilos@tuned, mpc); the paper's law always runs")
     p.add_argument("--n-boot", type=int, default=stats.N_BOOT)
     p.add_argument("--out", required=True)
     a = p.parse_args(sys.argv[1:] if argv is None else argv)
@@ -254,17 +271,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             get_scenario(s)
         if a.cases < 1:
             raise ValueError(f"--cases must be >= 1, got {a.cases}")
+        baselines = tuple(a.baseline or BASELINES)
+        for spec in baselines:
+            check_policy_spec(spec, get_scenario(scenarios[0]) if scenarios else None)
     except ValueError as err:
         print(f"benchmarks.task_v1: {err}", file=sys.stderr)
         return 2
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    scores = evaluate(rungs, scenarios, a.cases, a.workers, a.state)
+    scores = evaluate(rungs, scenarios, a.cases, a.workers, a.state, baselines)
     rows = summarise(rungs, scores, scenarios, a.n_boot)
     write_cases(scores, rungs, out / "cases.csv")
     (out / "ladder.json").write_text(json.dumps(
         {"rungs": [dataclasses.asdict(r) for r in rungs], "scenarios": scenarios,
-         "cases": a.cases, "state": a.state, "rows": rows}, indent=1) + "\n")
+         "cases": a.cases, "state": a.state, "baselines": list(baselines), "rows": rows},
+        indent=1) + "\n")
     table = markdown(rows, a.cases)
     (out / "ladder.md").write_text(table)
     print(table)

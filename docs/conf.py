@@ -34,6 +34,7 @@ source_suffix = {".md": "markdown"}
 root_doc = "index"
 exclude_patterns = [
     "_build",
+    "task_v1/**",  # the ladder's result files (tables are copied into task_v1.md)
     # outputs of `python -m benchmarks.learners` and `coordpf bench`: their tables are
     # rendered from the JSON beside them (the coordpf-table directive), not read as pages
     "learners*/*.md",

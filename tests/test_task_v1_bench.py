@@ -97,6 +97,9 @@ def test_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--rung", f"A={tmp_path}/a", "--rung", f"A={tmp_path}/a",
                  "--out", str(tmp_path / "o")]) == 2
     assert "names must be distinct" in capsys.readouterr().err
+    assert main(["--rung", f"A={tmp_path}/a", "--baseline", "lyapunov:k2=x",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "--baseline 'lyapunov:k2=x'" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")
