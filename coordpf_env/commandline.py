@@ -17,12 +17,9 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path as FsPath
 from typing import Any, NoReturn
 
-#: extra -> the modules it provides (pyproject.toml [project.optional-dependencies])
-EXTRAS = {"rl": ("torch", "stable_baselines3"), "plot": ("matplotlib",),
-          "tensorboard": ("tensorboard",), "progress": ("tqdm", "rich"), "ray": ("ray",)}
 #: which ``pip install`` brings a module (tensorboard, tqdm and rich come with [rl])
 INSTALL = {"torch": "rl", "stable_baselines3": "rl", "tensorboard": "rl", "tqdm": "rl",
-           "rich": "rl", "matplotlib": "plot", "ray": "ray"}
+           "rich": "rl", "matplotlib": "plot", "ray": "ray", "casadi": "mpc", "optuna": "tune"}
 
 
 class UsageError(ValueError):

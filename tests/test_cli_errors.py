@@ -317,3 +317,12 @@ def test_set_and_flags_of_one_section() -> None:
     with pytest.raises(ValueError, match="residual is also given by --residual lyapunov"):
         load_config("paper", None, ["residual.policy=lyapunov"], algorithm="sac",
                     residual={"policy": "lyapunov"})
+
+
+@pytest.mark.parametrize("module, extra", [("casadi", "mpc"), ("optuna", "tune"),
+                                           ("stable_baselines3.common", "rl")])
+def test_a_missing_extra_names_its_pip_install(module: str, extra: str) -> None:
+    from coordpf_env.commandline import missing_extra_message
+
+    assert missing_extra_message(module).endswith(f'pip install "coordpf[{extra}]"')
+    assert missing_extra_message("nosuchpackage").endswith("pip install nosuchpackage")
