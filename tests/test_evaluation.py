@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from agents.vec_env import CoordPFVecEnv
 from coordpf_env.conditions import Conditions
 from coordpf_env.core import PSI, FleetCore, V
 from coordpf_env.episode import run_episodes
@@ -86,6 +85,12 @@ def test_a_vector_reset_and_restart_evaluate_once(evaluations: list[int]) -> Non
     evaluations.clear()
     env.step(np.zeros((4, 6), dtype=np.float32))  # every world restarts: the step, then them
     assert evaluations == [4, 4]
+
+
+def test_the_sb3_vec_env_resets_and_restarts_evaluate_once(evaluations: list[int]) -> None:
+    pytest.importorskip("stable_baselines3")
+    from agents.vec_env import CoordPFVecEnv
+
     sb3 = CoordPFVecEnv(get_scenario("line", horizon=0.3), n_worlds=3)
     sb3.seed(0)
     evaluations.clear()
