@@ -17,6 +17,9 @@ from tests.sources import REPO
 if REPO is None:
     pytest.skip("needs the repository checkout's docs/ and tools/docs_blocks.py (the tests run "
                 "from a copy beside an installed wheel)", allow_module_level=True)
+#: the README's install: the documentation's blocks train, load and plot
+MISSING = [m for m in ("torch", "stable_baselines3", "matplotlib")
+           if importlib.util.find_spec(m) is None]
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -36,6 +39,8 @@ FAST = [b for b in BLOCKS if b.tier == "fast"]
 _RUNS: dict[tuple[str, str], object] = {}
 
 
+@pytest.mark.skipif(bool(MISSING), reason="the documentation's blocks assume the README's "
+                    f"install ([rl] and [plot] extras); this interpreter lacks {MISSING}")
 @pytest.mark.parametrize("block", FAST, ids=[b.id for b in FAST])
 def test_fast_block_runs(block):
     key = (block.language, block.script)

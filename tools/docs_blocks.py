@@ -127,9 +127,12 @@ def all_blocks(root: Path = ROOT) -> list[Block]:
 
 
 def environment(root: Path = ROOT) -> dict[str, str]:
-    """The environment a block runs in: the repository first on the path, headless."""
+    """The environment a block runs in: the repository first on the path, this interpreter's
+    scripts (``python``, ``coordpf``) first on ``PATH``, headless."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
+    scripts = str(Path(sys.executable).parent)
+    env["PATH"] = os.pathsep.join([scripts, *filter(None, [env.get("PATH")])])
     env.update(MPLBACKEND="Agg", SDL_VIDEODRIVER="dummy", OMP_NUM_THREADS="1",
                MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
     return env
