@@ -160,7 +160,8 @@ def profile(agents: int, repeats: int = 30, rounds: int = 3) -> str:
 
     def evaluate(rewarded: bool) -> None:
         SK.evaluate(path, path_index, fleet, vehicles, q, state.steps, v1, v1_dot, False,
-                    SK.NO_MEASUREMENT, False, SK.NO_LINK, SK.NO_LINK, a3, rewarded, *layout,
+                    SK.NO_MEASUREMENT, False, SK.NO_LINK, SK.NO_LINK, False, SK.NO_LINK,
+                    False, SK.NO_INTEGRAL, a3, rewarded, *layout,
                     out[0], out[0], *out[1:])
 
     parts: dict[str, Callable[[], object]] = {

@@ -262,7 +262,7 @@ def run_job(job: Job) -> list[CaseResult]:
     trajs = run_batch(job.scenario, job.cases, policy, minimal)
     out = []
     for case, traj in zip(job.cases, trajs, strict=True):
-        m = episode_metrics(traj)
+        m = episode_metrics(traj, job.scenario.separation)
         m["terminated"] = float(traj.terminated)
         ct, cf, cd = _curve(job.scenario, traj)
         xy = None

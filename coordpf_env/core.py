@@ -27,6 +27,7 @@ the Gymnasium adapters and the vector envs are views of this.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -37,6 +38,8 @@ import numpy as np
 from coordpf_env import step_kernel as SK
 from coordpf_env.actions import input_scale
 from coordpf_env.arraytypes import BoolArray, Float32Array, FloatArray, IntArray
+from coordpf_env.coordination import coordination_error
+from coordpf_env.graphs import RealisedGraph
 from coordpf_env.observation import MINIMAL_NAMES, OBS_NAMES, Obs, observation_extras
 from coordpf_env.offset import OffsetPath, OffsetSample, min_stretch, offset_sample
 from coordpf_env.realised import Aux, Measurement, RealisedConditions
@@ -195,6 +198,13 @@ class FleetCore:
         self.follower = np.arange(self.n) > 0
         self.leader_speed = scenario.leader_speed  # v_1^d(t), S4
         cond = scenario.conditions
+        coord = scenario.coordination
+        #: the S10 graph's packets and integral states, None for S4's star
+        self.graph = (RealisedGraph(coord, self.n, scenario.dt, self.leader_speed,
+                                    cond.link if cond is not None else None)
+                      if not coord.is_star and self.n > 1 else None)
+        if self.graph is not None and cond is not None and cond.link is not None:
+            cond = dataclasses.replace(cond, link=None)  # the graph's edges carry it
         #: the operating conditions' stepping (S8), None in the ideal world
         self.realised = (RealisedConditions(cond, self.n, scenario.dt, self.leader_speed)
                          if cond is not None else None)
@@ -255,8 +265,9 @@ class FleetCore:
             "scales": [p.scale for p in PENALTIES], "max_penalty": max_penalty(sc.reward),
             "current": kind, "vehicle_params": self.vehicle.kernel_params(),
             "current_params": cp})
+        follower = self.graph.follower if self.graph is not None else self.follower
         vehicles = SK.VEHICLE_ROWS.pack_rows(
-            {"offset": self.d, "slot": self.b, "follower": self.follower,
+            {"offset": self.d, "slot": self.b, "follower": follower,
              "lap": self.lap if self.lap is not None else np.zeros(self.n)}, self.n)
         return KernelConstants(fleet, vehicles)
 
@@ -323,6 +334,8 @@ class FleetCore:
             q[PSI] = tgt.theta + heading
         aux = (self.realised.initial(rng, w, q[SIGMA][:, 0]) if self.realised is not None
                else {})
+        if self.graph is not None:
+            aux.update(self.graph.initial(rng, w, q[SIGMA] - self.b))
         return FleetState(q, np.zeros(w), np.zeros(w, dtype=np.int64), aux)
 
     def reset_worlds(self, state: FleetState, mask: np.ndarray, rng: np.random.Generator) -> None:
@@ -389,22 +402,56 @@ class FleetCore:
         t, steps = state.t + self.scenario.dt, state.steps + 1
         action = np.ascontiguousarray(action, dtype=np.float64)
         rc = self.realised
-        if rc is None:
+        if rc is None and self.graph is None:
             SK.step(*self._fixed, q, action, False, act, False,
                     SK.NO_MEASUREMENT, SK.NO_DRIFT, act, act, a, r, clipped, out)
             return FleetState(out, t, steps, state.aux), Commands(act, clipped, a, r)
         aux = dict(state.aux)
-        actuated = rc.actuation is not None
+        actuated = rc is not None and rc.actuation is not None
         before = np.ascontiguousarray(aux["applied"]) if actuated else act
         applied = np.empty((w, n, 2)) if actuated else act
-        m = rc.measurement_noise(aux, state.steps)
-        drift = rc.drift(aux, w) if rc.current_field is not None else SK.NO_DRIFT
+        m = rc.measurement_noise(aux, state.steps) if rc is not None else None
+        drift = (rc.drift(aux, w) if rc is not None and rc.current_field is not None
+                 else SK.NO_DRIFT)
         SK.step(*self._fixed, q, action, actuated, before, m is not None,
                 self._measurement(m), drift, act, applied, a, r, clipped, out)
         if actuated:
             aux["applied"] = applied
-        aux = rc.advance(aux, t, steps, out[SIGMA][:, 0])
+        if rc is not None:
+            aux = rc.advance(aux, t, steps, out[SIGMA][:, 0])
+        if self.graph is not None:
+            self._graph_step(state, aux, t, steps, out)
         return FleetState(out, t, steps, aux), Commands(act, clipped, a, r)
+
+    def _graph_step(self, state: FleetState, aux: Aux, t: FloatArray, steps: np.ndarray,
+                    out: FloatArray) -> None:
+        """S10 after a step from ``state`` to rows ``out`` at ``t``, into ``aux``: the
+        integral advanced by the Delta s each vehicle computed at the step's start from
+        what it had received, then the edges' packets of the new state."""
+        graph = self.graph
+        assert graph is not None
+        if graph.coordination.integral:
+            aux["zeta"] = graph.integrate(state.aux["zeta"],
+                                          self.graph_delta_s(state.q[SIGMA], state))
+        graph.advance(aux, t, steps, out[SIGMA] - self.b)
+
+    def graph_datum(self, sigma: FloatArray, state: FleetState
+                    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """S10 at ``state`` with target parameters ``sigma`` (W, N): (the true datum c_i
+        (W, N) from the in-neighbours' eta, the datum each vehicle computes from its
+        packets, the age of its oldest in-neighbour packet [s])."""
+        graph = self.graph
+        assert graph is not None
+        eta = sigma - self.b
+        predicted, age = graph.received(state.aux, state.t)
+        return (graph.datum(eta[:, graph.sender], eta), graph.datum(predicted, eta),
+                graph.ages(age))
+
+    def graph_delta_s(self, sigma: FloatArray, state: FleetState) -> FloatArray:
+        """Delta s_i = s_i(c_i + b_i) - s_i(sigma_i) (W, N) from the received datum (S10)."""
+        _, seen, _ = self.graph_datum(sigma, state)
+        return coordination_error(self.targets(seen + self.b).arc_length,
+                                  self.targets(sigma).arc_length, self.lap)
 
     def advance(self, state: FleetState, action: FloatArray, minimal: bool = False
                 ) -> tuple[FleetState, Commands, Evaluation]:
@@ -415,7 +462,7 @@ class FleetCore:
 
         Returns (the new state, what acted, the new state's evaluation).
         """
-        if self.realised is not None:
+        if self.realised is not None or self.graph is not None:
             new, cmd = self.step(state, action)
             return new, cmd, self.evaluate(new, cmd.action, minimal)
         q = np.ascontiguousarray(state.q)
@@ -467,6 +514,14 @@ class FleetCore:
             if rc.link is not None:
                 linked = True
                 sigma_hat, aoi = rc.received(state.aux, state.t)
+        graphed = self.graph is not None
+        datum, integral, pi = SK.NO_LINK, False, SK.NO_INTEGRAL
+        if self.graph is not None:
+            linked = True
+            datum, sigma_hat, aoi = self.graph_datum(q[SIGMA], state)
+            if self.graph.coordination.integral:
+                integral = True
+                pi = np.stack(self.graph.integral_terms(state.aux["zeta"]))
         truth = np.empty((SK.QUANTITIES, w, n))
         measured = np.empty((SK.QUANTITIES, w, n)) if sensed or linked else truth
         extra = np.empty((SK.EXTRA_ROWS, w, n))
@@ -479,8 +534,8 @@ class FleetCore:
         act = (np.ascontiguousarray(action, dtype=np.float64) if rewarded
                else SK.NO_ACTION)
         SK.evaluate(*self._fixed, q, state.steps, v1, v1_dot, sensed, meas,
-                    linked, sigma_hat, aoi, act, rewarded, rows, low, high, truth, measured, extra,
-                    terms, reward, terminated, obs)
+                    linked, sigma_hat, aoi, graphed, datum, integral, pi, act, rewarded, rows,
+                    low, high, truth, measured, extra, terms, reward, terminated, obs)
         return Evaluation(self._frame(truth, measured, extra), obs, terms, reward, terminated)
 
     def frame(self, state: FleetState) -> Frame:
@@ -542,6 +597,7 @@ class FleetCore:
             ds = float(np.max(self.lap)) / 2.0
         else:
             ds = DELTA_S_BOUND_OPEN
+        v_d_dot += sc.coordination.k_i * ds  # S10: the integral's rate k_I Delta s
         high = np.array([pos, pos, np.pi, ds, speed_hi, kap, dkap, s_dot, self.v_max, v_d_dot])
         low = -high
         low[OBS_NAMES.index("v")] = speed_lo
@@ -549,10 +605,14 @@ class FleetCore:
         extra_low, extra_high = [], []
         for name in self.extras:
             if name == "aoi":  # at most the episode (the first datum is known at t = 0)
-                link = sc.conditions.link if sc.conditions is not None else None
-                assert link is not None
+                if self.graph is not None:
+                    late = self.graph.max_age
+                else:
+                    link = sc.conditions.link if sc.conditions is not None else None
+                    assert link is not None
+                    late = link.latency + link.period
                 extra_low.append(0.0)
-                extra_high.append(sc.horizon + link.latency + link.period + sc.dt)
+                extra_high.append(sc.horizon + late + sc.dt)
             else:  # S9 fields
                 bound = self.model_bounds[name]
                 extra_low.append(-bound)

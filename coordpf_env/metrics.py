@@ -127,7 +127,17 @@ def _per_vehicle(traj: Trajectory) -> dict[str, FloatArray]:
     }
 
 
-def episode_metrics(traj: Trajectory) -> dict[str, float]:
+def separation(x: FloatArray, y: FloatArray) -> FloatArray:
+    """S10: d_min(t) = min over i != j of |p_i - p_j| (T+1,) [m] for positions (T+1, N)
+    (inf for a fleet of one)."""
+    n = x.shape[1]
+    if n < 2:
+        return np.full(x.shape[0], math.inf)
+    i, j = np.triu_indices(n, k=1)
+    return np.min(np.hypot(x[:, i] - x[:, j], y[:, i] - y[:, j]), axis=1)
+
+
+def episode_metrics(traj: Trajectory, separation_radius: float = 0.0) -> dict[str, float]:
     """The S7 set for one episode: fleet-level numbers plus every metric per vehicle.
 
     Fleet keys (RMS pooled over time and the vehicles it covers): ``formation_rms``,
@@ -138,7 +148,9 @@ def episode_metrics(traj: Trajectory) -> dict[str, float]:
     ``convergence_time`` [s] (every vehicle settled), ``effort`` (sum over vehicles of
     the integral of a^2 + r^2), ``saturation_fraction`` (the vehicles' mean fraction of
     steps with a command at a bound), ``return`` (sum of rewards over steps and agents), ``success``
-    (1 if converged within the horizon without termination). Per vehicle ``i``:
+    (1 if converged within the horizon without termination); ``min_separation`` [m]
+    (min over t of :func:`separation`) and ``separation_losses`` (steps with d_min <
+    ``separation_radius``, the scenario's ``separation``; 0 when it is 0). Per vehicle ``i``:
     ``<name>/i`` for every name of :data:`PER_VEHICLE` (the leader's ``delta_s_*/0``
     is 0) and ``return/i``.
     """
@@ -161,6 +173,9 @@ def episode_metrics(traj: Trajectory) -> dict[str, float]:
         "return": float(np.sum(traj.reward)),
     }
     out["success"] = float(math.isfinite(out["convergence_time"]) and not traj.terminated)
+    d_min = separation(traj.x, traj.y)
+    out["min_separation"] = float(np.min(d_min))
+    out["separation_losses"] = float(np.count_nonzero(d_min < separation_radius))
     per = _per_vehicle(traj)
     returns = np.sum(traj.reward, axis=0)
     for i in range(e.shape[1]):

@@ -62,7 +62,8 @@ class Obs(NamedTuple):
     # optional fields: present in a scenario's layout only when it needs them
     aoi: Annotated[FloatArray | None, _Meta(
         "s", "age of the follower's last sigma_1 packet, t - t_sent (S8d; 0 for the leader; "
-        "only with Scenario.conditions.link)")] = None
+        "only with Scenario.conditions.link); over a graph (S10), the age of the oldest "
+        "in-neighbour packet (only where an edge's link is not perfect)")] = None
     r: Annotated[FloatArray | None, _Meta(
         "rad/s", "yaw rate (S9; dynamic_unicycle and auv3dof only)")] = None
     sway: Annotated[FloatArray | None, _Meta("m/s", "sway speed (S9; auv3dof only)")] = None
@@ -89,8 +90,14 @@ MINIMAL_NAMES = OBS_NAMES[:MINIMAL_DIM]
 def observation_extras(scenario: Scenario) -> tuple[str, ...]:
     """The optional fields a scenario's observation carries, in layout order."""
     cond = scenario.conditions
+    link = cond.link if cond is not None else None
     extras = []
-    if cond is not None and cond.link is not None and scenario.n_vehicles > 1:
+    coord = scenario.coordination
+    if scenario.n_vehicles > 1 and not coord.is_star:  # S10: the edges' links
+        if any(lk.period > 0 or lk.latency > 0 or lk.loss > 0
+               for *_, lk in coord.edges(scenario.n_vehicles, link)):
+            extras.append("aoi")
+    elif link is not None and scenario.n_vehicles > 1:
         extras.append("aoi")
     extras.extend(scenario.vehicle.obs_fields)  # S9: r (and sway, beta for the AUV)
     return tuple(extras)

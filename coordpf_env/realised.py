@@ -36,6 +36,8 @@ _EPS = 1e-9
 #: the random streams (:func:`~coordpf_env.conditions.normals`): one per use, so that no
 #: two uses share draws
 STREAM_SENSE, STREAM_CURRENT, STREAM_CURRENT0, STREAM_LINK = 1, 2, 3, 4
+#: the S10 graph's per-edge losses (:mod:`coordpf_env.graphs`)
+STREAM_GRAPH = 5
 
 
 class Measurement(NamedTuple):

@@ -41,4 +41,4 @@ def rollout(env: CoordPFParallelEnv, policy: Policy, seed: int | None = None) ->
     env.reset(seed=seed)
     traj = run_episodes(env.task, policy, env.sim_state, on_step=env.follow)[0]
     env.agents = []
-    return RolloutResult(traj, episode_metrics(traj))
+    return RolloutResult(traj, episode_metrics(traj, env.scenario.separation))

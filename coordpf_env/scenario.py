@@ -27,7 +27,9 @@ from coordpf_env.conditions import (
     GaussMarkovCurrent,
     Link,
     Sensing,
+    ShearCurrent,
 )
+from coordpf_env.graphs import Coordination
 from coordpf_env.offset import OffsetPath, check_offset, min_stretch
 from coordpf_env.paths import (
     Circle,
@@ -209,6 +211,13 @@ class Scenario:
         conditions: operating conditions (S8: current, sensing, actuation, the sigma_1
             link), a :class:`~coordpf_env.conditions.Conditions`; None (the default) is
             the paper's ideal world.
+        coordination: who hears whom and the speed law (S10), a
+            :class:`~coordpf_env.graphs.Coordination`; the default is S4's star (every
+            follower hears the leader over ``conditions.link``). With its integral term
+            (``k_i`` > 0), k_v + zeta_max must stay below min(1 - d kappa) v_1^d and the
+            largest reference speed gains zeta_max.
+        separation: radius R_sep [m] of a loss of separation (S10, S7: a step where
+            two vehicles are closer), in [0, 1e4]; 0 counts none.
     """
 
     name: str = field(metadata=spec(Text()))
@@ -235,6 +244,9 @@ class Scenario:
     vehicle: VehicleModel = field(default_factory=Kinematic, metadata=spec(VEHICLE_SPEC))
     conditions: Conditions | None = field(default=None, metadata=spec(Optional(
         Instance((Conditions,)))))
+    coordination: Coordination = field(default_factory=Coordination, metadata=spec(
+        Instance((Coordination,))))
+    separation: float = field(default=0.0, metadata=spec(Number(0.0, V.OFFSET_MAX, unit="m")))
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -249,6 +261,16 @@ class Scenario:
                          f"must be None or have N = {n} entries with along_offsets[0] = 0")
         object.__setattr__(self, "along_offsets", tuple(b))
         v1_min, v1_max = self.leader_speed.min_speed, self.leader_speed.max_speed
+        coord = self.coordination
+        coord.check(n)
+        # S10: the integral term widens the reference speed by zeta_max either way
+        k_ref = self.k_v + (coord.zeta_max if coord.integral else 0.0)
+        what = "k_v + zeta_max" if coord.integral else "k_v"
+        if n > 1 and not coord.leader and k_ref >= v1_min:  # vehicle 0 runs the follower law
+            raise V.fail("Scenario.k_v", self.k_v,
+                         f"too large for vehicle 0 of a leaderless graph: S10 needs {what} "
+                         f"< min(v1_d) = {v1_min:.4f} so that its reference speed stays "
+                         "positive")
         if self.horizon < self.dt:
             raise V.fail("Scenario.horizon", self.horizon, f"must be >= dt = {self.dt} s")
         if self.horizon / self.dt > V.STEPS_MAX:
@@ -265,12 +287,12 @@ class Scenario:
             lo, at = min_stretch(self.path, d)
             hi, _ = min_stretch(self.path, -d)
             stretch_min, stretch_max = min(stretch_min, lo), max(stretch_max, 2.0 - hi)
-            if self.n_vehicles > 1 and self.k_v >= lo * v1_min:
+            if self.n_vehicles > 1 and k_ref >= lo * v1_min:
                 raise V.fail("Scenario.k_v", self.k_v,
-                             f"too large for vehicle {i}: S4 needs k_v < min(1 - d kappa) "
+                             f"too large for vehicle {i}: S4 needs {what} < min(1 - d kappa) "
                              f"min(v1_d) = {lo * v1_min:.4f} (at sigma = {at:.3f} m) so that the "
                              "follower's reference speed stays positive")
-        v_ref_max = stretch_max * v1_max + (self.k_v if self.n_vehicles > 1 else 0.0)
+        v_ref_max = stretch_max * v1_max + (k_ref if self.n_vehicles > 1 else 0.0)
         if v_ref_max >= self.limits.v_max:
             raise V.fail("VehicleLimits.v_max", self.limits.v_max,
                          f"must exceed the largest reference speed {v_ref_max:.4f} m/s "
@@ -279,6 +301,8 @@ class Scenario:
         self.vehicle.check_integrable(self.limits.v_max, self.dt, self.substeps)
         if self.conditions is not None and self.conditions.link is not None:
             self.conditions.link.check_step(self.dt)
+        for *_, link in coord.edges(n, None):
+            link.check_step(self.dt)
         top = self.vehicle.top_speed()
         if v_ref_max >= top:
             raise V.fail(f"{type(self.vehicle).__name__}.force_max",
@@ -332,7 +356,7 @@ def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """A JSON-ready description of a scenario (path class name included).
 
     Optional parts at their "off" defaults (``conditions`` None, the kinematic
-    ``vehicle``) are left out: a scenario is described by what it sets, so adding an
+    ``vehicle``, S4's star ``coordination``, ``separation`` 0) are left out: a scenario is described by what it sets, so adding an
     optional part to the library leaves the description of every scenario without it,
     and its :func:`config_hash`, as they are.
     """
@@ -343,6 +367,10 @@ def scenario_dict(scenario: Scenario) -> dict[str, Any]:
         out["vehicle"] = {"type": type(scenario.vehicle).__name__, **out["vehicle"]}
     out["path"] = {"type": type(scenario.path).__name__, **dataclasses.asdict(scenario.path)}  # type: ignore[call-overload]
     out["start"] = {"type": type(scenario.start).__name__, **out["start"]}
+    if scenario.coordination == Coordination():
+        del out["coordination"]  # S4's star
+    if scenario.separation == 0.0:
+        del out["separation"]
     if scenario.conditions is None:
         del out["conditions"]
     else:
@@ -515,6 +543,58 @@ _paper_harsh = _paper_with("paper_harsh", Conditions(
                                direction_std=0.3, time_constant=120.0),
     sensing=PAPER_SENSING, actuation=PAPER_ACTUATION, link=PAPER_LINK))
 
+
+
+# --------------------------------------------------------------------------- S10 presets
+def _chain5_lossy() -> Scenario:
+    """fleet5's formation coordinated along a chain (i hears i - 1 and i + 1, the leader
+    at one end), every edge losing 30 % of its packets (Bernoulli, one packet a step).
+    The grounded normalised Laplacian's smallest eigenvalue is 0.0761, so the slowest
+    mode decays at (2/pi) k_v 0.0761 = 0.024 1/s: the horizon is 300 s (S10)."""
+    return Scenario(name="chain5_lossy", path=Sinusoid(amplitude=6.0, wavelength=100.0),
+                    offsets=(0.0, 4.0, -4.0, 8.0, -8.0), k_v=0.5,
+                    limits=VehicleLimits(v_max=2.5), start=RandomStart(), horizon=300.0,
+                    coordination=Coordination(topology="chain", link=Link(loss=0.3)))
+
+
+def _ring5() -> Scenario:
+    """fleet5's formation on a ring (i hears i - 1 and i + 1, N - 1 and 0 adjacent; the
+    leader hears nobody), perfect links (S10)."""
+    return Scenario(name="ring5", path=Sinusoid(amplitude=6.0, wavelength=100.0),
+                    offsets=(0.0, 4.0, -4.0, 8.0, -8.0), k_v=0.5,
+                    limits=VehicleLimits(v_max=2.5), start=RandomStart(), horizon=150.0,
+                    coordination=Coordination(topology="ring"))
+
+
+#: a 0.2 m/s shear current along +x that only the leader of :func:`_leader_current` feels:
+#: 0.2 - 0.04 y, so 0 on the follower's path y = 5 (S8a)
+LEADER_CURRENT = ShearCurrent(speed=0.2, direction=0.0, gradient=-0.04, max_flow=0.2)
+
+
+def _leader_current() -> Scenario:
+    """A leader in a following current, a follower 5 m to its left in still water: the
+    leader's target runs at v_1^d + 0.2 m/s. The proportional law keeps
+    (2/pi) k_v atan(Delta s) = 0.2, Delta s = tan(0.2 pi) = 0.727 m; the PI law of S10
+    (k_I = 0.02 1/s^2, close to critical damping of Delta s'' + (2/pi) k_v Delta s' +
+    k_I Delta s = 0) drives it to 0 with k_I zeta -> 0.2 m/s."""
+    return Scenario(name="leader_current", path=Line(start=(0.0, 0.0), heading=0.0,
+                                                     length=400.0),
+                    offsets=(0.0, 5.0), k_v=0.5, start=RandomStart(), horizon=200.0,
+                    conditions=Conditions(current=LEADER_CURRENT),
+                    coordination=Coordination(k_i=0.02, zeta_max=0.4))
+
+
+def _swap3() -> Scenario:
+    """Two followers that start on each other's side of the leader and must exchange
+    positions across its path: the laws of S4 ignore each other, and the vehicles
+    pass within the 2 m separation radius (S10)."""
+    return Scenario(name="swap3", path=Line(start=(0.0, 0.0), heading=0.0, length=150.0),
+                    offsets=(0.0, 5.0, -5.0),
+                    start=FixedStart(positions=((0.0, 0.0), (2.0, -5.0), (2.0, 5.0)),
+                                     headings=(0.0, 0.0, 0.0), speeds=(0.5, 0.5, 0.5)),
+                    horizon=60.0, separation=2.0)
+
+
 class _Presets(Mapping[str, Scenario]):
     """The presets by name, each built on first use and kept (building one tabulates its
     path, so importing the package builds none)."""
@@ -548,7 +628,8 @@ SCENARIOS: Mapping[str, Scenario] = _Presets({
     "waypoints": _waypoints, "varying_speed": _varying_speed, "paper_current": _paper_current,
     "paper_noisy": _paper_noisy, "paper_lag": _paper_lag, "paper_lossy": _paper_lossy,
     "paper_harsh": _paper_harsh, "paper_dynamic": _paper_dynamic, "paper_auv": _paper_auv,
-    "auv_pipeline": _auv_pipeline})
+    "auv_pipeline": _auv_pipeline, "chain5_lossy": _chain5_lossy, "ring5": _ring5,
+    "leader_current": _leader_current, "swap3": _swap3})
 
 
 def get_scenario(scenario: str | Scenario, **overrides: Any) -> Scenario:

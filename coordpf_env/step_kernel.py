@@ -103,6 +103,7 @@ ROW = {name: k for k, name in enumerate(Obs._fields)}
 QUANTITIES = len(ROW)
 BASE_QUANTITIES = 10  # s_e .. v_d_dot, what quantities() computes
 AOI, R_OBS, SWAY_OBS, BETA_OBS = ROW["aoi"], ROW["r"], ROW["sway"], ROW["beta"]
+DELTA_S, V_D, V_D_DOT = ROW["delta_s"], ROW["v_d"], ROW["v_d_dot"]
 #: the reward's penalties (coordpf_env.reward.PENALTIES): the row of the quantity each
 #: charges and of the reference subtracted from it (-1: none)
 N_PENALTIES = len(RW.PENALTIES)
@@ -374,6 +375,23 @@ def quantities(path: np.ndarray, path_index: np.ndarray, fleet: np.ndarray, d: f
 
 
 @njit
+def slot(path: np.ndarray, path_index: np.ndarray, d: float, sigma: float
+         ) -> tuple[float, float]:
+    """S3 / S7: the formation slot p(sigma) + d n(sigma) at baseline arc length sigma."""
+    bx, by, _, ct, st, _, _ = geometry(path, path_index, sigma, True)
+    return _offset_point(bx, by, ct, st, d)
+
+
+@njit
+def integral_term(out: np.ndarray, w: int, i: int, integral: bool, pi: np.ndarray) -> None:
+    """S10 PI coordination: v_i^d gains k_I zeta_i, its rate k_I Delta s_i (0 while the
+    integrator is clamped), from ``pi`` (2, W, N): (k_I zeta, the rate's gain)."""
+    if integral:
+        out[V_D, w, i] = out[V_D, w, i] + pi[0, w, i]
+        out[V_D_DOT, w, i] = out[V_D_DOT, w, i] + pi[1, w, i] * out[DELTA_S, w, i]
+
+
+@njit
 def leader_error(path: np.ndarray, path_index: np.ndarray, sigma: float, qx: float,
                  qy: float) -> float:
     """S7: the leader's distance to its path (local projection, Newton from its target)."""
@@ -422,7 +440,8 @@ def reward(fleet: np.ndarray, truth: np.ndarray, w: int, i: int, a0: float, a1: 
 def evaluate(path: np.ndarray, path_index: np.ndarray, fleet: np.ndarray,
              vehicles: np.ndarray, q: np.ndarray, steps: np.ndarray, v1: np.ndarray,
              v1_dot: np.ndarray, sensed: bool, meas: np.ndarray, linked: bool,
-             sigma_hat: np.ndarray, aoi: np.ndarray, action: np.ndarray, rewarded: bool,
+             sigma_hat: np.ndarray, aoi: np.ndarray, graphed: bool, datum: np.ndarray,
+             integral: bool, pi: np.ndarray, action: np.ndarray, rewarded: bool,
              layout: np.ndarray, low: np.ndarray, high: np.ndarray, truth: np.ndarray,
              measured: np.ndarray, extra: np.ndarray, terms: np.ndarray, rewards: np.ndarray,
              terminated: np.ndarray, obs: np.ndarray) -> None:
@@ -431,7 +450,11 @@ def evaluate(path: np.ndarray, path_index: np.ndarray, fleet: np.ndarray,
     Inputs: ``steps`` (W,) control steps taken, ``v1``/``v1_dot`` (W,) the leader's
     desired speed and its rate now; ``meas`` (5, W, N) this step's measurement errors
     when ``sensed`` (S8b); ``sigma_hat``/``aoi`` (W, N) each follower's predicted sigma_1
-    and its age when ``linked`` (S8d); ``action`` (W, N, 2) the clipped normalised
+    and its age when ``linked`` (S8d); when ``graphed`` (S10), ``datum`` (W, N) each
+    vehicle's true c_i (its in-neighbours' mean eta), ``sigma_hat``/``aoi`` the c_i it
+    computes from its packets and their oldest age (for every vehicle), ``pi`` (2, W, N)
+    the integral terms when ``integral``, and the S7 slot stays at vehicle 0's sigma plus
+    b_i; ``action`` (W, N, 2) the clipped normalised
     action that led here (``rewarded``: else no reward is computed); ``layout`` (D,)
     the observation's quantity rows, ``low``/``high`` (D,) its bounds.
 
@@ -464,10 +487,15 @@ def evaluate(path: np.ndarray, path_index: np.ndarray, fleet: np.ndarray,
                 sway = q[SWAY, w, i] if swaying else 0.0
                 _, _, cpsi, spsi, v = flow(swaying, cpsi, spsi, v, sway)
             g = quantities(path, path_index, fleet, d, b, fol, lap, x, y, cpsi, spsi, v, tx,
-                           ty, tct, tst, tk, tdk, ts, sigma1, v1[w], v1_dot[w])
+                           ty, tct, tst, tk, tdk, ts, datum[w, i] if graphed else sigma1,
+                           v1[w], v1_dot[w])
             for k in range(BASE_QUANTITIES):
                 truth[k, w, i] = g[k]
-            sx, sy = g[10], g[11]
+            if graphed:  # S7: the slot of the leader's (vehicle 0's) datum
+                integral_term(truth, w, i, integral, pi)
+                sx, sy = slot(path, path_index, d, sigma1 + b)
+            else:
+                sx, sy = g[10], g[11]
             if abs(g[0]) > corridor or abs(g[1]) > corridor:
                 out = True
             extra[0, w, i], extra[1, w, i], extra[2, w, i] = tx, ty, tth
@@ -479,12 +507,15 @@ def evaluate(path: np.ndarray, path_index: np.ndarray, fleet: np.ndarray,
                 if sensed:
                     mx, my, mv = x + meas[0, w, i], y + meas[1, w, i], v + meas[4, w, i]
                     mc, ms = _measured_heading(cpsi, spsi, meas[2, w, i], meas[3, w, i])
-                s1 = sigma_hat[w, i] if (linked and i > 0) else sigma1
+                heard = linked and (i > 0 or graphed)
+                s1 = sigma_hat[w, i] if heard else sigma1
                 g = quantities(path, path_index, fleet, d, b, fol, lap, mx, my, mc, ms, mv,
                                tx, ty, tct, tst, tk, tdk, ts, s1, v1[w], v1_dot[w])
                 for k in range(BASE_QUANTITIES):
                     measured[k, w, i] = g[k]
-                measured[AOI, w, i] = aoi[w, i] if (linked and i > 0) else 0.0
+                if graphed:
+                    integral_term(measured, w, i, integral, pi)
+                measured[AOI, w, i] = aoi[w, i] if heard else 0.0
             if dynamic:  # the S9 fields, measured as they are
                 truth[R_OBS, w, i] = q[R, w, i]
                 if swaying:
@@ -578,13 +609,14 @@ def advance(path: np.ndarray, path_index: np.ndarray, fleet: np.ndarray, vehicle
     step(path, path_index, fleet, vehicles, q, action, False, act, False, NO_MEASUREMENT,
          NO_DRIFT, act, act, a, r, clipped, out)
     evaluate(path, path_index, fleet, vehicles, out, steps, v1, v1_dot, False, NO_MEASUREMENT,
-             False, NO_LINK, NO_LINK, act, True, layout, low, high, truth, truth, extra, terms,
-             rewards, terminated, obs)
+             False, NO_LINK, NO_LINK, False, NO_LINK, False, NO_INTEGRAL, act, True, layout, low,
+             high, truth, truth, extra, terms, rewards, terminated, obs)
 
 
 #: placeholders of absent inputs (constants): measurement errors (5, W, N), drift (W, 2),
-#: link (W, N), the action of an unrewarded evaluation (W, N, 2)
+#: link (W, N), the integral terms (2, W, N), the action of an unrewarded evaluation (W, N, 2)
 NO_MEASUREMENT = np.zeros((5, 1, 1))
 NO_DRIFT = np.zeros((1, 2))
 NO_LINK = np.zeros((1, 1))
+NO_INTEGRAL = np.zeros((2, 1, 1))
 NO_ACTION = np.zeros((1, 1, 2))
