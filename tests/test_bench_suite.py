@@ -30,7 +30,8 @@ def test_full_suite_covers_the_required_scenarios(full: bc.Suite) -> None:
     by = full.by_scenario()
     assert set(bc.V1_PRESETS) <= set(by)
     assert set(bc.V1_PRESETS) == {k for k, v in SCENARIOS.items()
-                                  if v.conditions is None and isinstance(v.vehicle, Kinematic)}
+                                  if v.conditions is None and isinstance(v.vehicle, Kinematic)
+                                  and v.coordination.is_star and v.separation == 0.0}
     assert all(len(v) >= 20 for v in by.values())
     assert {2, 3, 5, 8} <= {s.n_vehicles for s in full.scenarios.values()}
     tight = full.scenarios["tight_circle"]

@@ -49,7 +49,18 @@ def golden() -> dict[str, np.ndarray]:
         return {k: f[k] for k in f.files}
 
 
-@pytest.mark.parametrize("name", sorted(SCENARIOS))
+with np.load(GOLDEN) as _f:
+    #: the presets the numpy core recorded (the S10 graph presets came after it)
+    RECORDED = sorted({k.split("/")[0] for k in _f.files})
+
+
+def test_every_star_preset_is_recorded() -> None:
+    """Only the S10 graph presets (a graph or the integral law) are missing from the file."""
+    missing = set(SCENARIOS) - set(RECORDED)
+    assert missing == {"chain5_lossy", "ring5", "leader_current", "swap3"}
+
+
+@pytest.mark.parametrize("name", RECORDED)
 def test_trajectories_agree_with_the_numpy_core(name: str, golden: dict[str, np.ndarray]
                                                 ) -> None:
     got = _tool().trajectories(name, golden[f"{name}/actions"])
