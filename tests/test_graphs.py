@@ -103,7 +103,8 @@ def test_leaderless_ring_decays_at_the_second_eigenvalue() -> None:
 
 def test_weighted_datum_is_the_normalised_mean() -> None:
     """c_i = sum_j a_ij eta_j / sum_j a_ij with unequal weights; Delta s and v_d at that
-    slot (a line: s_i(sigma) = sigma, v_i^d = v_1^d + (2/pi) k_v atan(Delta s_i))."""
+    slot (a line: s_i(sigma) = sigma, v_i^d = v_1^d + (2/pi) k_v atan(Delta s_i)), while
+    the S7 formation error is measured from vehicle 0's slot."""
     adj = ((0.0, 0.0, 0.0), (2.0, 0.0, 0.0), (3.0, 1.0, 0.0))
     sc = _line(3, topology=adj)
     core = FleetCore(sc, 1)  # type: ignore[arg-type]
@@ -113,6 +114,9 @@ def test_weighted_datum_is_the_normalised_mean() -> None:
     np.testing.assert_allclose(ev.frame.obs.delta_s[0], want - eta, atol=1e-12)
     np.testing.assert_allclose(ev.frame.obs.v_d[0, 1:],
                                1.0 + TWO_OVER_PI * 0.4 * np.arctan((want - eta)[1:]),
+                               atol=1e-12)
+    # the S7 formation error stays the distance to the leader's slot: |eta_i - eta_0| here
+    np.testing.assert_allclose(ev.frame.formation_error[0, 1:], np.abs(eta[1:] - eta[0]),
                                atol=1e-12)
 
 
