@@ -92,6 +92,7 @@ from coordpf_env.commandline import (
     run_command,
 )
 from coordpf_env.conditions import conditions_from_dict
+from coordpf_env.graphs import coordination_from_dict
 from coordpf_env.observation import observation_extras, observation_names
 from coordpf_env.scenario import (
     SCENARIOS,
@@ -398,6 +399,7 @@ def scenario_from_entry(entry: Any) -> Scenario:
     Overrides are Scenario fields; ``start`` may be a dict with ``"type"`` equal to
     ``"RandomStart"`` or ``"FixedStart"`` plus that class's fields (lists for pairs);
     ``conditions`` a dict for :func:`~coordpf_env.conditions.conditions_from_dict`;
+    ``coordination`` a dict for :func:`~coordpf_env.graphs.coordination_from_dict` (S10);
     ``reward`` a dict of
     :class:`~coordpf_env.scenario.RewardWeights` fields (the others keep their defaults),
     e.g. ``{"heading": 0}`` to train without the heading term under a current, where the
@@ -425,6 +427,8 @@ def scenario_from_entry(entry: Any) -> Scenario:
             raise ValueError(f"bad start fields for {kind}: {err}") from err
     if isinstance(overrides.get("conditions"), Mapping):
         overrides["conditions"] = conditions_from_dict(overrides["conditions"])
+    if isinstance(overrides.get("coordination"), Mapping):
+        overrides["coordination"] = coordination_from_dict(overrides["coordination"])
     reward = overrides.get("reward")
     if isinstance(reward, Mapping):
         try:

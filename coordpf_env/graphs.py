@@ -26,7 +26,9 @@ the Delta s the vehicle computes from what it received.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -192,6 +194,44 @@ class Coordination:
                 for i, j in np.argwhere(a > 0.0)]
 
 
+def coordination_from_dict(doc: Mapping[str, Any]) -> Coordination:
+    """A :class:`Coordination` from its JSON description, the inverse of what
+    :func:`coordpf_env.scenario.scenario_dict` writes: ``{"topology": "chain" or [[...]],
+    "leader": true, "link": {Link fields} or null, "edge_links": [[i, j, {Link fields}],
+    ...], "k_i": 0.02, "zeta_max": 0.4}``, each key optional. Bad input raises
+    ``ValueError`` naming the field."""
+    if not isinstance(doc, Mapping):
+        raise ValueError(f"coordination must be an object, got {doc!r}")
+    names = {f.name for f in dataclasses.fields(Coordination)}
+    unknown = sorted(set(doc) - names - {"type"})
+    if unknown:
+        raise ValueError(f"coordination: unknown field(s) {unknown}; allowed: {sorted(names)}")
+    out = {k: v for k, v in doc.items() if k != "type"}
+
+    def link(where: str, value: Any) -> Link:
+        if not isinstance(value, Mapping):
+            raise ValueError(f"{where} must be an object of Link fields, got {value!r}")
+        try:
+            return Link(**{k: v for k, v in value.items() if k != "type"})
+        except TypeError as err:
+            raise ValueError(f"bad {where} fields {sorted(value)}: {err}") from err
+
+    if out.get("link") is not None:
+        out["link"] = link("coordination.link", out["link"])
+    if "edge_links" in out:
+        edges = out["edge_links"]
+        if not isinstance(edges, list | tuple):
+            raise ValueError(f"coordination.edge_links must be a list of [i, j, link], "
+                             f"got {edges!r}")
+        out["edge_links"] = tuple(
+            (e[0], e[1], link(f"coordination.edge_links[{k}]", e[2]))
+            if isinstance(e, list | tuple) and len(e) == 3 else e
+            for k, e in enumerate(edges))
+    if isinstance(out.get("topology"), list):
+        out["topology"] = _matrix(out["topology"])
+    return Coordination(**out)
+
+
 def _reaches_all(a: FloatArray, root: int) -> bool:
     """Whether every vehicle hears ``root`` through a path of edges (a_ij > 0: j -> i)."""
     seen = {root}
@@ -343,7 +383,8 @@ class RealisedGraph:
     def ages(self, age: FloatArray) -> FloatArray:
         """Each vehicle's oldest held in-neighbour packet (W, N) [s] (0: hears nobody)."""
         out = np.zeros((age.shape[0], self.n))
-        np.maximum.at(out, (slice(None), self.receiver), age)
+        for e, i in enumerate(self.receiver.tolist()):
+            out[:, i] = np.maximum(out[:, i], age[:, e])
         return out
 
     def integrate(self, zeta: FloatArray, delta_s: FloatArray) -> FloatArray:

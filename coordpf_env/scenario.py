@@ -356,9 +356,9 @@ def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """A JSON-ready description of a scenario (path class name included).
 
     Optional parts at their "off" defaults (``conditions`` None, the kinematic
-    ``vehicle``, S4's star ``coordination``, ``separation`` 0) are left out: a scenario is described by what it sets, so adding an
-    optional part to the library leaves the description of every scenario without it,
-    and its :func:`config_hash`, as they are.
+    ``vehicle``, S4's star ``coordination``, ``separation`` 0) are left out: a scenario
+    is described by what it sets, so adding an optional part to the library leaves the
+    description of every scenario without it, and its :func:`config_hash`, as they are.
     """
     out = dataclasses.asdict(scenario)
     if isinstance(scenario.vehicle, Kinematic):

@@ -331,3 +331,20 @@ def test_integral_and_leaderless_speed_bounds_are_checked() -> None:
     ok = get_scenario("paper", k_v=1.05, limits=VehicleLimits(v_max=3.0))
     with pytest.raises(ValueError, match="leaderless"):
         dataclasses.replace(ok, coordination=Coordination(topology="chain", leader=False))
+
+
+def test_coordination_round_trips_through_its_json_description() -> None:
+    import json
+
+    from coordpf_env.graphs import coordination_from_dict
+
+    coord = Coordination(topology=((0, 0, 0), (2, 0, 1), (1, 1, 0)), link=Link(loss=0.2),
+                         edge_links=((2, 1, Link(period=0.5, latency=0.2)),), k_i=0.02,
+                         zeta_max=0.3)
+    sc = get_scenario("line", coordination=coord)
+    doc = json.loads(json.dumps(scenario_dict(sc)))["coordination"]
+    assert coordination_from_dict(doc) == coord
+    with pytest.raises(ValueError, match="unknown field"):
+        coordination_from_dict({"topology": "chain", "gain": 1.0})
+    with pytest.raises(ValueError, match=r"coordination.edge_links\[0\]"):
+        coordination_from_dict({"edge_links": [[1, 0, 3.0]]})
