@@ -18,7 +18,7 @@ from coordpf_env.metrics import (
     Trajectory,
     episode_metrics,
 )
-from coordpf_env.observation import OBS_DIM, Obs, pack
+from coordpf_env.observation import OBS_DIM, Obs, observation_names, pack
 from coordpf_env.scenario import SCENARIOS, RandomStart, Scenario
 from coordpf_env.simulate import simulate
 from coordpf_env.vehicles import Kinematic
@@ -37,7 +37,8 @@ def run(name: str, saturate: bool, gamma: float = 1.0) -> Trajectory:
     key = (name, saturate, gamma)
     if key not in _RUNS:
         sc = SCENARIOS[name] if saturate else unsaturated(SCENARIOS[name])
-        ctrl = LyapunovController(LyapunovGains(gamma=gamma), limits=sc.limits)
+        ctrl = LyapunovController(LyapunovGains(gamma=gamma), limits=sc.limits,
+                                  names=observation_names(sc))
         _RUNS[key] = simulate(sc, ctrl, seed=0)
     return _RUNS[key]
 
