@@ -166,19 +166,6 @@ class KernelConstants(NamedTuple):
     vehicles: FloatArray  # (step_kernel.VEHICLE_ROWS.size, N)
 
 
-def _float_outputs(*shapes: tuple[int, ...]) -> list[FloatArray]:
-    """Uninitialised float64 arrays of ``shapes``, views of one allocation (a step's
-    outputs: one large block is reused by the allocator step after step, where many
-    medium ones can make it return memory to the system and fault it in again)."""
-    sizes = [math.prod(shape) for shape in shapes]
-    block = np.empty(sum(sizes))
-    out, at = [], 0
-    for shape, size in zip(shapes, sizes, strict=True):
-        out.append(block[at:at + size].reshape(shape))
-        at += size
-    return out
-
-
 class FleetCore:
     """Batched simulator of one :class:`Scenario` over ``num_worlds`` worlds.
 
@@ -470,9 +457,12 @@ class FleetCore:
         t, steps = state.t + self.scenario.dt, state.steps + 1
         v1, v1_dot = self.leader(t)
         rows, low, high = self._layouts[minimal]
-        act, a, r, truth, extra, terms, reward = _float_outputs(
-            (w, n, 2), (w, n), (w, n), (SK.QUANTITIES, w, n), (SK.EXTRA_ROWS, w, n),
-            (len(TERMS), w, n), (w, n))
+        act = np.empty((w, n, 2))
+        a, r = np.empty((w, n)), np.empty((w, n))
+        truth = np.empty((SK.QUANTITIES, w, n))
+        extra = np.empty((SK.EXTRA_ROWS, w, n))
+        terms = np.empty((len(TERMS), w, n))
+        reward = np.empty((w, n))
         clipped = np.empty((w, n), dtype=np.int64)
         out = np.empty_like(q)
         terminated = np.empty(w, dtype=np.bool_)

@@ -27,7 +27,8 @@ from coordpf_env import jit, step_kernel
 from coordpf_env.scenario import SCENARIOS
 assert numba.config.CACHE_DIR == before, (numba.config.CACHE_DIR, before)
 assert SCENARIOS._built == {}, sorted(SCENARIOS._built)  # no preset built at import
-assert len(SCENARIOS) == 17 and "paper" in SCENARIOS and SCENARIOS._built == {}
+assert len(SCENARIOS) == 21 and "paper" in SCENARIOS and "chain5_lossy" in SCENARIOS \
+    and SCENARIOS._built == {}
 paper = SCENARIOS["paper"]
 assert SCENARIOS["paper"] is paper and sorted(SCENARIOS._built) == ["paper"]
 if jit.CACHE_DIR is not None:  # our kernels are cached under our directory all the same
