@@ -143,7 +143,7 @@ def figure(doc: dict[str, Any], names: Sequence[str], path: FsPath) -> None:
     fig, axes = plt.subplots(nrows, cols, figsize=(2.6 * cols, 1.9 * nrows + 0.8),
                              squeeze=False, layout="constrained")
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, s in zip(axes.ravel(), scen, strict=False):
+    for j, (ax, s) in enumerate(zip(axes.ravel(), scen, strict=False)):
         for k, n in enumerate(names):
             r = doc[s]["rows"].get(n)
             if r is None:
@@ -151,14 +151,13 @@ def figure(doc: dict[str, Any], names: Sequence[str], path: FsPath) -> None:
             ax.errorbar([r["mean"]], [k], xerr=[[max(r["mean"] - r["lo"], 0.0)],
                                                 [max(r["hi"] - r["mean"], 0.0)]],
                         fmt="o", ms=4, capsize=2, color=colors[k % len(colors)])
-        ax.set_yticks([])
+        ax.set_yticks(range(len(names)), names if j % cols == 0 else [], fontsize=6)
         ax.set_ylim(len(names) - 0.5, -0.5)
         ax.set_xlim(left=0.0)
         ax.tick_params(axis="x", labelsize=6)
         ax.set_title(f"{s} ({doc[s]['cases']} cases)", fontsize=7)
         ax.grid(axis="x", alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("formation RMS [m]", fontsize=7)
+        ax.set_xlabel("formation RMS [m]", fontsize=6)
     for ax in axes.ravel()[len(scen):]:
         ax.axis("off")
     from matplotlib.lines import Line2D
@@ -197,8 +196,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     names = [n for n, _ in rows] + ([BEST_LEARNED] if a.learned else [])
     (out / "headroom.json").write_text(json.dumps(
-        {"results": a.results, "rows": rows, "learned": a.learned, "metric": METRIC,
-         "scenarios": doc}, indent=1) + "\n")
+        {"results": a.results, "rows": rows, "learned": a.learned, "versus": a.versus,
+         "metric": METRIC, "scenarios": doc}, indent=1) + "\n")
     table = markdown(doc, names, a.versus)
     (out / "headroom.md").write_text(table)
     figure(doc, names, out / "headroom.png")

@@ -262,6 +262,15 @@ def learners(file: str) -> str:
     return markdown(doc["results"], doc["scenarios"], doc["cases"])
 
 
+def headroom(file: str) -> str:
+    """The tables of a ``python -m benchmarks.headroom`` run (its headroom.json)."""
+    from benchmarks.headroom import BEST_LEARNED, markdown
+
+    doc = _json(file)
+    names = [n for n, _ in doc["rows"]] + ([BEST_LEARNED] if doc["learned"] else [])
+    return markdown(doc["scenarios"], names, doc.get("versus", []))
+
+
 def dynamics_figures(file: str = "figures/s9_metrics.json") -> str:
     """Formation error per preset and law from ``python -m baselines.dynamics_figures``."""
     doc = _json(file)
@@ -339,7 +348,7 @@ TABLES: dict[str, Callable[..., str]] = {
     "observation": observation, "reward": reward, "infos": infos, "env-ids": env_ids,
     "scenarios": scenarios, "fields": fields, "suite": suite, "improvement": improvement,
     "conditions": conditions, "command": command, "learners": learners,
-    "dynamics-figures": dynamics_figures,
+    "dynamics-figures": dynamics_figures, "headroom": headroom,
 }
 
 
