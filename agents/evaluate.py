@@ -77,7 +77,9 @@ def evaluate(policy: Policy, scenario: str | Scenario, episodes: int = 1, seed: 
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    sc = get_scenario(scenario)
+    from agents.policies import acting_scenario
+
+    sc = acting_scenario(policy, get_scenario(scenario))  # a v1 policy at v1's period
     minimal = bool(getattr(policy, "minimal_obs", False)) if minimal_obs is None else minimal_obs
     env = CoordPFParallelEnv(sc, minimal_obs=minimal)
     attach = getattr(policy, "attach", None)

@@ -24,7 +24,8 @@ here, so they accept the same names:
   (training recipe v1); ``"residual_ppo_v1_conditions"``: the same under the S8 current, noise and
   lag presets; ``"residual_ppo_v1_link"``: on the lossy-link layout, ``paper_lossy`` and
   ``paper_harsh``; ``"residual_ppo_v1_auv"``: on backstepping for ``paper_auv`` in a
-  0.2 m/s cross current, recurrent through its integral feature; each folder's README
+  0.2 m/s cross current, recurrent through its integral feature; ``"ppo_v1"``: plain
+  PPO from scratch on task v1, ``paper``, acting every 0.25 s; each folder's README
   gives its training command and held-out numbers).
 - a run folder written by ``coordpf train ppo`` or ``coordpf train sac``, or one of
   its states (``best/``, ``model/``, ``checkpoints/step_<n>/``): a
@@ -67,6 +68,7 @@ from agents.run_folder import (
 )
 from coordpf_env.observation import MINIMAL_DIM, observation_names
 from coordpf_env.policy import Policy, RandomPolicy, ZeroPolicy
+from coordpf_env.reward_v1 import task_v1
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.validate import check_seed, fail
 
@@ -81,6 +83,7 @@ SHIPPED: dict[str, FsPath] = {
     "residual_ppo_v1_conditions": PRETRAINED.parent / "residual_ppo_v1_conditions",
     "residual_ppo_v1_link": PRETRAINED.parent / "residual_ppo_v1_link",
     "residual_ppo_v1_auv": PRETRAINED.parent / "residual_ppo_v1_auv",
+    "ppo_v1": PRETRAINED.parent / "ppo_v1",
 }
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"
@@ -141,6 +144,9 @@ class TrainedPolicy:
         source: where it was loaded from (for messages).
         num_timesteps: training steps behind the weights, when known.
         layout: the names of the observation columns it was trained on, when known.
+        task_version: the task it was trained on: "v1" (task v1's control period,
+            :mod:`coordpf_env.reward_v1`) or "v0"; it acts in scenarios posed the same way
+            (:func:`acting_scenario`).
         residual: for a residual run, its spec bound to the scenario's reference
             (:class:`agents.residual.Residual`): the action is then the composition.
             With the integral feature the policy is recurrent: its state is the rows'
@@ -152,8 +158,9 @@ class TrainedPolicy:
 
     def __init__(self, model: Any, obs_normalizer: Any = None, source: str = "",
                  num_timesteps: int | None = None, residual: Residual | None = None,
-                 layout: tuple[str, ...] | None = None) -> None:
+                 layout: tuple[str, ...] | None = None, task_version: str = "v0") -> None:
         self.model = model
+        self.task_version = task_version
         #: the observation columns the policy reads, by name (None: unknown, width only)
         self.layout = layout
         self.obs_normalizer = obs_normalizer  # normalize_obs never updates its statistics
@@ -173,6 +180,8 @@ class TrainedPolicy:
         steps = "unknown" if self.num_timesteps is None else f"{self.num_timesteps:,}"
         norm = "with" if self.obs_normalizer is not None else "without"
         extra = "" if self.residual is None else f", {self.residual.spec.describe()}"
+        if self.task_version == "v1":
+            extra += ", task v1: acts at its control period"
         return (f"loaded {self.source} ({steps} training steps, {norm} observation "
                 f"normalisation{extra})")
 
@@ -329,7 +338,8 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
                                      "which needs the scenario (load_policy(spec, scenario))")
             residual = Residual(spec, get_scenario(scenario))
         return TrainedPolicy(state.build_policy(), state.normalizer, str(state_dir),
-                             state.num_timesteps, residual, state_layout(state.meta, record))
+                             state.num_timesteps, residual, state_layout(state.meta, record),
+                             trained_task_version(record))
     if is_legacy(p):
         if not trust:
             raise RunFolderError(f"{str(p)!r} is a legacy SB3 run folder/model (pickles): "
@@ -356,6 +366,23 @@ def state_layout(meta: dict[str, Any], record: dict[str, Any]) -> tuple[str, ...
         return layout_of({"curriculum": None, "minimal_obs": False, **cfg})
     except (ValueError, KeyError, TypeError):
         return None
+
+
+def trained_task_version(record: dict[str, Any]) -> str:
+    """The task version a run trained on (its config.json record): "v1" when its first
+    training scenario has task v1's reward, else "v0"."""
+    scenarios = record.get("scenarios") or [{}]
+    return "v1" if isinstance(scenarios[0], dict) and scenarios[0].get("reward_v1") else "v0"
+
+
+def acting_scenario(policy: Any, scenario: Scenario) -> Scenario:
+    """The scenario as ``policy`` acts in it: a policy trained on task v1
+    (``task_version`` "v1") acts at v1's control period, so a v0 scenario is posed as
+    task v1 (:func:`coordpf_env.reward_v1.task_v1`: the same starts and cases, the
+    agent acting every 0.25 s); any other policy gets ``scenario`` as it is."""
+    if getattr(policy, "task_version", "v0") == "v1" and scenario.reward_v1 is None:
+        return task_v1(scenario)
+    return scenario
 
 
 def check_layout(policy: Any, spec: str, scenario: Scenario) -> None:

@@ -1,6 +1,9 @@
 """Training-side prototype of task v1's reward and termination, computed from what the
-agent observes (a VecEnv wrapper; the env, its reward v0 and every evaluation metric are
-unchanged).
+agent observes (a VecEnv wrapper over a v0 env; the env, its reward v0 and every
+evaluation metric are unchanged). The env's own task v1 (:mod:`coordpf_env.reward_v1`,
+the ``*-v1`` ids, ``task_version: "v1"`` in a training config) is the same reward
+computed from the true errors; this wrapper keeps the ablation ladder of
+``docs/task_v1.md`` (its rungs combine options task v1 fixes) reproducible.
 
 In the ideal world every reward input is in the observation: the errors s_e, y_e, psi_e,
 Delta s (S2, S4), the speed error v - v_d, and the action that led there. The config
@@ -44,13 +47,12 @@ import numpy as np
 
 from agents.shaping import check_coefficient
 from coordpf_env.observation import observation_names
-from coordpf_env.reward import CAP, SCALES
+from coordpf_env.reward import SCALES
+from coordpf_env.reward_v1 import KERNELS, TERMINATIONS, RewardV1, kernel, team_share
 
 #: observation entry of each error term (speed: v - v_d, computed)
 TERM_ERRORS = {"cross_track": "y_e", "heading": "psi_e", "along_track": "s_e",
                "coordination": "delta_s"}
-KERNELS = ("capped", "huber", "quadratic")
-TERMINATIONS = ("discounted", "none")
 #: the section's keys and defaults (``task: {}`` is the v0 kernel with the discounted
 #: termination)
 DEFAULT: dict[str, Any] = {"kernel": "capped", "precision": 0.0, "eps": 0.05,
@@ -84,17 +86,6 @@ def check_task(doc: Any) -> dict[str, Any] | None:
                          f"number >= 0, got {term!r}")
     out["team"] = float(team)
     return out
-
-
-def kernel(z: np.ndarray, name: str) -> np.ndarray:
-    """rho(z) of ``task.kernel`` (see the module docstring), elementwise."""
-    if name == "capped":
-        return np.minimum(np.sqrt(1.0 + z * z) - 1.0, CAP) / CAP
-    if name == "huber":
-        return (np.sqrt(1.0 + z * z) - 1.0) / CAP
-    if name == "quadratic":
-        return z * z / (2.0 * CAP)
-    raise ValueError(f"kernel must be one of {list(KERNELS)}, got {name!r}")
 
 
 def scaled_errors(observation: np.ndarray, names: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -137,20 +128,15 @@ def step_cost(observation: np.ndarray, action: np.ndarray, names: tuple[str, ...
 def team_cost(cost: np.ndarray, n_vehicles: int, team: float) -> np.ndarray:
     """``(1 - team) cost_i + team mean_j cost_j`` per fleet; ``cost`` (W * N,) in slot
     order (vehicle ``k % N`` of world ``k // N``)."""
-    if team == 0:
-        return cost
-    per = cost.reshape(-1, n_vehicles)
-    return ((1.0 - team) * per + team * per.mean(axis=1, keepdims=True)).reshape(-1)
+    return team_share(cost.reshape(-1, n_vehicles), team).reshape(-1)
 
 
 def termination_charge(terminal_cost: np.ndarray, dt: float, gamma: float,
                        termination: str | float) -> np.ndarray:
     """The penalty of a terminated slot from its last step's cost (see ``termination``)."""
-    if termination == "discounted":
-        return dt * np.asarray(terminal_cost) / (1.0 - gamma)
-    if termination == "none":
-        return np.zeros_like(np.asarray(terminal_cost, dtype=np.float64))
-    return np.full_like(np.asarray(terminal_cost, dtype=np.float64), float(termination))
+    from coordpf_env.reward_v1 import termination_charge as charge
+
+    return charge(terminal_cost, dt, RewardV1(gamma=gamma, termination=termination))
 
 
 def task_reward(venv: Any, task: Mapping[str, Any], gamma: float) -> Any:

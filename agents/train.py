@@ -94,6 +94,7 @@ from coordpf_env.commandline import (
 from coordpf_env.conditions import conditions_from_dict
 from coordpf_env.graphs import coordination_from_dict
 from coordpf_env.observation import observation_extras, observation_names
+from coordpf_env.reward_v1 import RewardV1, task_v1
 from coordpf_env.scenario import (
     SCENARIOS,
     FixedStart,
@@ -115,6 +116,10 @@ EVAL_LOG = "eval_log.jsonl"
 #: config keys under which new keys may be added (keyword arguments passed through)
 OPEN_SECTIONS = ("ppo", "ppo.policy_kwargs", "sac", "sac.policy_kwargs", "task")
 ALGO_CONFIG_DIR = CONFIG_DIR / "algo"
+#: task v1's overlays (``task_version`` "v1"): ``default.json``, then ``<preset>.json``
+V1_CONFIG_DIR = CONFIG_DIR / "v1"
+#: the task versions a config may name (the env ids' ``-v0`` / ``-v1``)
+TASK_VERSIONS = ("v0", "v1")
 
 
 # --------------------------------------------------------------------------- config
@@ -230,7 +235,16 @@ def load_config(scenario: str | None = None, config_file: str | FsPath | None = 
             are ignored.
     """
     cfg = _read_json(CONFIG_DIR / "default.json")
+    user = [] if config_file is None else [(f"--config {config_file}",
+                                             _read_json(FsPath(config_file)))]
+    user += [(f"--set {item}", parse_set(item)) for item in sets]
+    version = flags.get("task_version")
+    for _, over in user if version is None else ():
+        version = over.get("task_version", version)
     name = scenario if scenario is not None else cfg["scenario"]
+    trained = name  # the preset whose v1 overlay applies (a --config may name it)
+    for _, over in user if scenario is None else ():
+        trained = over.get("scenario", trained)
     if not isinstance(name, str) or name not in SCENARIOS:
         raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, got {name!r}")
     if name in PRESET_CONFIGS:
@@ -240,9 +254,10 @@ def load_config(scenario: str | None = None, config_file: str | FsPath | None = 
     if algorithm is not None:
         get_algorithm(algorithm)
         cfg = _merge(cfg, _read_json(ALGO_CONFIG_DIR / f"{algorithm}.json"))
-    user = [] if config_file is None else [(f"--config {config_file}",
-                                             _read_json(FsPath(config_file)))]
-    user += [(f"--set {item}", parse_set(item)) for item in sets]
+    if version == "v1":  # task v1's recipe: its defaults, then the preset's own
+        for overlay in (V1_CONFIG_DIR / "default.json", V1_CONFIG_DIR / f"{trained}.json"):
+            if overlay.is_file():
+                cfg = _merge(cfg, _read_json(overlay))
     for where, over in user:
         _check_user_layer(where, over, algorithm, flags)
         cfg = _merge(cfg, over)
@@ -301,6 +316,9 @@ def check_config(cfg: Mapping[str, Any]) -> None:
         if shaping[key] > 0 and cfg["minimal_obs"]:
             raise ValueError(f"config shaping.{key} > 0 needs the full observation (it reads "
                              "s_e, delta_s, v - v_d); minimal_obs must be false")
+    if cfg.get("task_version", "v0") not in TASK_VERSIONS:
+        raise ValueError(f"config task_version (--task-version) must be one of "
+                         f"{list(TASK_VERSIONS)}, got {cfg['task_version']!r}")
     for key in ("progress_bar", "tensorboard", "minimal_obs", "stagger"):
         if not isinstance(cfg[key], bool):
             raise ValueError(f"config {key} must be true or false, got {cfg[key]!r}")
@@ -311,14 +329,27 @@ def check_config(cfg: Mapping[str, Any]) -> None:
     if cfg["eval"]["select_by"] not in SELECT_BY:
         raise ValueError(f"config eval.select_by must be one of {sorted(SELECT_BY)}, got "
                          f"{cfg['eval']['select_by']!r}")
-    evals = cfg["eval"]["scenarios"] or []
+    evals = versioned(cfg["eval"]["scenarios"] or [], cfg.get("task_version", "v0"))
     check_one_layout([*entries, *evals], [*scenarios, *map(scenario_from_entry, evals)],
                      cfg["minimal_obs"])
     termination_penalty(cfg)
+    check_discounts(cfg, [*scenarios, *map(scenario_from_entry, evals)])
     if check_task(cfg["task"]) is not None and cfg["minimal_obs"]:
         raise ValueError("config task needs the full observation (it reads v, v_d); "
                          "minimal_obs must be false")
     check_memory(cfg, scenarios)
+
+
+def check_discounts(cfg: Mapping[str, Any], scenarios: Sequence[Scenario]) -> None:
+    """Task v1's shaping keeps the optimal policies only under the learner's own discount:
+    every ``reward_v1.gamma`` must equal the algorithm's ``gamma``."""
+    gamma = cfg[cfg["algorithm"]].get("gamma", 0.99)
+    for sc in scenarios:
+        if sc.reward_v1 is not None and sc.reward_v1.gamma != gamma:
+            raise ValueError(f"config {cfg['algorithm']}.gamma = {gamma!r} differs from "
+                             f"scenario {sc.name!r}'s reward_v1.gamma = {sc.reward_v1.gamma!r}: "
+                             "task v1's progress shaping and discounted termination assume "
+                             "the learner's discount; set both to one value")
 
 
 def check_one_layout(entries: Sequence[Any], scenarios: Sequence[Scenario],
@@ -380,24 +411,40 @@ def physical_memory() -> int | None:
 
 
 def training_entries(cfg: Mapping[str, Any]) -> list[Any]:
-    """The curriculum entries of a config (just the scenario when there is none)."""
+    """The curriculum entries of a config (just the scenario when there is none), each
+    posed in the config's ``task_version`` unless it names its own."""
     cur = cfg.get("curriculum")
     if cur is None:
-        return [cfg["scenario"]]
+        cur = [cfg["scenario"]]
     if isinstance(cur, str):
         cur = [c for c in cur.split(",") if c]
     if not isinstance(cur, list) or not cur:
         raise ValueError(f"config curriculum must be a non-empty list of presets or "
                          f"{{'scenario': name, 'overrides': {{...}}}} entries, got {cur!r}")
-    return cur
+    return versioned(cur, cfg.get("task_version", "v0"))
+
+
+def versioned(entries: Sequence[Any], version: str) -> list[Any]:
+    """``entries`` posed in task ``version``: under "v1" a name becomes
+    ``{"scenario": name, "version": "v1"}`` and an object without a ``version`` gets one;
+    under "v0" they are returned as they are."""
+    if version == "v0":
+        return list(entries)
+    return [{"scenario": e, "version": version} if isinstance(e, str)
+            else {**e, "version": e.get("version", version)} if isinstance(e, Mapping) else e
+            for e in entries]
 
 
 #: current models a curriculum entry may name (S8a)
 def scenario_from_entry(entry: Any) -> Scenario:
-    """A scenario from a preset name or ``{"scenario": name, "overrides": {...}}``.
+    """A scenario from a preset name or ``{"scenario": name, "version": "v0" | "v1",
+    "overrides": {...}}``.
 
-    Overrides are Scenario fields; ``start`` may be a dict with ``"type"`` equal to
-    ``"RandomStart"`` or ``"FixedStart"`` plus that class's fields (lists for pairs);
+    ``version`` "v1" poses the preset as task v1 (:func:`coordpf_env.reward_v1.task_v1`)
+    before the overrides. Overrides are Scenario fields; ``reward_v1`` may be a dict of
+    :class:`~coordpf_env.reward_v1.RewardV1` fields; ``start`` may be a dict with
+    ``"type"`` equal to ``"RandomStart"`` or ``"FixedStart"`` plus that class's fields
+    (lists for pairs);
     ``conditions`` a dict for :func:`~coordpf_env.conditions.conditions_from_dict`;
     ``coordination`` a dict for :func:`~coordpf_env.graphs.coordination_from_dict` (S10);
     ``reward`` a dict of
@@ -408,10 +455,19 @@ def scenario_from_entry(entry: Any) -> Scenario:
     if isinstance(entry, str):
         return get_scenario(entry)
     if not isinstance(entry, Mapping) or "scenario" not in entry \
-            or set(entry) - {"scenario", "overrides"}:
+            or set(entry) - {"scenario", "version", "overrides"}:
         raise ValueError(f"a curriculum entry must be a preset name or an object with "
-                         f"'scenario' and optional 'overrides', got {entry!r}")
+                         f"'scenario' and optional 'version', 'overrides', got {entry!r}")
+    version = entry.get("version", "v0")
+    if version not in TASK_VERSIONS:
+        raise ValueError(f"a curriculum entry's version must be one of {list(TASK_VERSIONS)}, "
+                         f"got {version!r} in {entry!r}")
+    base = get_scenario(entry["scenario"])
+    if version == "v1":
+        base = task_v1(base)
     overrides = dict(entry.get("overrides") or {})
+    if isinstance(overrides.get("reward_v1"), Mapping):
+        overrides["reward_v1"] = RewardV1.from_dict(overrides["reward_v1"])
     start = overrides.get("start")
     if isinstance(start, Mapping):
         fields = dict(start)
@@ -436,7 +492,7 @@ def scenario_from_entry(entry: Any) -> Scenario:
         except TypeError as err:
             raise ValueError(f"bad reward fields {sorted(reward)}: allowed "
                              f"{[f.name for f in dataclasses.fields(RewardWeights)]}") from err
-    return get_scenario(entry["scenario"], **overrides)
+    return get_scenario(base, **overrides)
 
 
 
@@ -500,7 +556,8 @@ def penalise_terminations(venv: Any, penalty: float) -> Any:
 
 def eval_scenarios(cfg: Mapping[str, Any]) -> list[Scenario]:
     """Scenarios of the periodic evaluation (default: the training ones)."""
-    entries = cfg["eval"]["scenarios"] or training_entries(cfg)
+    entries = versioned(cfg["eval"]["scenarios"] or [], cfg.get("task_version", "v0")) \
+        or training_entries(cfg)
     return [scenario_from_entry(e) for e in entries]
 
 
@@ -916,6 +973,9 @@ def build_parser(algorithm: str = "ppo") -> argparse.ArgumentParser:
                         "applied action is clip(reference + scale * learned, -1, 1), scale "
                         "from residual.scale (default 0.3)")
     p.add_argument("--torch-threads", type=int, default=None, help="torch threads (default 1)")
+    p.add_argument("--task-version", default=None, choices=TASK_VERSIONS,
+                   help="the task: v0 (the env ids -v0) or v1 (-v1: 0.25 s control period, "
+                        "reward v1, and the v1 recipe's training defaults)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--resume", action="store_true",
                        help="continue --out from its newest complete state (final model or "
@@ -935,7 +995,7 @@ def main_sb3(algorithm: str, argv: Sequence[str]) -> int:
         cfg = load_config(args.scenario, args.config, args.set, algorithm=algorithm,
                           timesteps=args.timesteps, seed=args.seed, out=args.out,
                           curriculum=curriculum, n_worlds=args.n_worlds, residual=residual,
-                          torch_threads=args.torch_threads)
+                          torch_threads=args.torch_threads, task_version=args.task_version)
         needed = ["torch", "stable_baselines3"]
         needed += ["tensorboard"] if cfg["tensorboard"] else []
         needed += ["tqdm", "rich"] if cfg["progress_bar"] else []

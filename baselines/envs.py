@@ -22,9 +22,12 @@ from coordpf_env.scenario import Scenario
 from coordpf_env.vector import SingleVehicleVectorEnv
 
 SINGLE_VEHICLE_ID = "coordpf/SingleVehicle-v0"
+#: its task v1 twin (``version="v1"``, :mod:`coordpf_env.reward_v1`)
+SINGLE_VEHICLE_ID_V1 = "coordpf/SingleVehicle-v1"
 #: Gymnasium id -> (entry point, vector entry point) of this layer's views
-GYMNASIUM_ENVS = {SINGLE_VEHICLE_ID: ("baselines.envs:single_vehicle_env",
-                                      "baselines.envs:single_vehicle_vector_env")}
+GYMNASIUM_ENVS = {env_id: ("baselines.envs:single_vehicle_env",
+                           "baselines.envs:single_vehicle_vector_env")
+                  for env_id in (SINGLE_VEHICLE_ID, SINGLE_VEHICLE_ID_V1)}
 
 
 def _reference(scenario: str | Scenario, overrides: dict[str, Any],

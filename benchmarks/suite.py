@@ -68,6 +68,7 @@ import numpy as np
 from agents.policies import (
     PRETRAINED,
     TrainedPolicy,
+    acting_scenario,
     fit_layout,
     load_for,
     load_policy,
@@ -259,12 +260,16 @@ def run_job(job: Job) -> list[CaseResult]:
     if "torch" in sys.modules:  # one thread per worker process
         sys.modules["torch"].set_num_threads(1)
     minimal = bool(getattr(policy, "minimal_obs", False))
-    trajs = run_batch(job.scenario, job.cases, policy, minimal)
+    scenario = acting_scenario(policy, job.scenario)  # a task v1 policy at v1's period
+    cases = [c if scenario is job.scenario else
+             dataclasses.replace(c, scenario=acting_scenario(policy, c.scenario))
+             for c in job.cases]  # the same starts and seeds, posed as the policy acts
+    trajs = run_batch(scenario, cases, policy, minimal)
     out = []
     for case, traj in zip(job.cases, trajs, strict=True):
-        m = episode_metrics(traj, job.scenario.separation)
+        m = episode_metrics(traj, scenario.separation)
         m["terminated"] = float(traj.terminated)
-        ct, cf, cd = _curve(job.scenario, traj)
+        ct, cf, cd = _curve(scenario, traj)
         xy = None
         if case.index < PLOT_CASES:
             stride = max(1, len(traj.t) // 1000)

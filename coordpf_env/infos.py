@@ -48,9 +48,14 @@ DETAIL_KEY = "reward_terms"
 FRAME_KEYS = ("delta_s", "formation_error")
 
 
+def is_term_key(key: str) -> bool:
+    """Whether an info key is a reward term's ``reward_<term>`` (v0's or task v1's)."""
+    return key.startswith("reward_") and key != DETAIL_KEY
+
+
 def nested_terms(flat: Mapping[str, Any]) -> dict[str, Any]:
     """The ``reward_terms`` dict (term name -> value) of an info dict's ``reward_<term>`` keys."""
-    return {t: flat[key] for t, key in REWARD_INFO_KEYS.items()}
+    return {key[len("reward_"):]: value for key, value in flat.items() if is_term_key(key)}
 
 
 def add_detail(info: dict[str, Any], detail: bool) -> dict[str, Any]:
@@ -85,10 +90,13 @@ class InfoSchema:
 
     Args:
         core: the task's core (its scenario's conditions add their keys).
+        terms: the reward's terms (default :data:`coordpf_env.reward.TERMS`, reward v0).
     """
 
-    def __init__(self, core: FleetCore) -> None:
+    def __init__(self, core: FleetCore, terms: tuple[str, ...] = TERMS) -> None:
         self.core = core
+        #: reward term -> its flat info key
+        self.reward_keys = {t: f"reward_{t}" for t in terms}
         rc = core.realised
         on = ({"current": rc.current_field is not None, "sensing": rc.sensing is not None,
                "actuation": rc.actuation is not None, "link": rc.link is not None}
@@ -96,7 +104,7 @@ class InfoSchema:
         #: the S8 keys of the scenario (none in the ideal world)
         self.condition_keys = tuple(row[0] for row in CONDITION_INFO_ROWS if on.get(row[4]))
         #: every key, in order
-        self.keys = (*FRAME_KEYS, "clipped_actions", *REWARD_INFO_KEYS.values(),
+        self.keys = (*FRAME_KEYS, "clipped_actions", *self.reward_keys.values(),
                      *self.condition_keys)
 
     def columns(self, state: FleetState, frame: Frame, res: StepResult | None = None,
@@ -109,15 +117,15 @@ class InfoSchema:
                                       "formation_error": frame.formation_error}
         if res is None:
             out["clipped_actions"] = np.zeros(shape, dtype=np.int64)
-            out.update({key: np.zeros(shape) for key in REWARD_INFO_KEYS.values()})
+            out.update({key: np.zeros(shape) for key in self.reward_keys.values()})
         elif live is None:
             out["clipped_actions"] = res.clipped
-            out.update({key: res.terms[t] for t, key in REWARD_INFO_KEYS.items()})
+            out.update({key: res.terms[t] for t, key in self.reward_keys.items()})
         else:
             mask = live[:, None]
             out["clipped_actions"] = np.where(mask, res.clipped, 0)
             out.update({key: np.where(mask, res.terms[t], 0.0)
-                        for t, key in REWARD_INFO_KEYS.items()})
+                        for t, key in self.reward_keys.items()})
         out.update(self.conditions(state))
         return out
 
@@ -163,10 +171,10 @@ def fleet_infos(columns: Mapping[str, np.ndarray], rewards: FloatArray
     out: dict[str, np.ndarray] = {key: np.array(columns[key]) for key in FRAME_KEYS}
     out["agent_rewards"] = rewards
     out["clipped_actions"] = columns["clipped_actions"].sum(axis=1)
-    out.update({key: np.mean(columns[key], axis=1) for key in REWARD_INFO_KEYS.values()})
+    out.update({key: np.mean(value, axis=1) for key, value in columns.items()
+                if is_term_key(key)})
     out.update({key: value.copy() for key, value in columns.items()
-                if key not in out and key not in REWARD_INFO_KEYS.values()
-                and key != "clipped_actions"})
+                if key not in out and not is_term_key(key) and key != "clipped_actions"})
     return out
 
 

@@ -28,13 +28,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from coordpf_env.arraytypes import FloatArray
 from coordpf_env.jit import equation
-from coordpf_env.scenario import RewardWeights
+
+if TYPE_CHECKING:
+    from coordpf_env.scenario import RewardWeights
 
 
 class Penalty(NamedTuple):

@@ -42,6 +42,7 @@ from coordpf_env.paths import (
     clothoid_transitions,
     racetrack,
 )
+from coordpf_env.reward_v1 import RewardV1
 from coordpf_env.speed import SineSpeed, SpeedProfile, as_profile
 from coordpf_env.validate import (
     AnyOf,
@@ -218,6 +219,8 @@ class Scenario:
             largest reference speed gains zeta_max.
         separation: radius R_sep [m] of a loss of separation (S10, S7: a step where
             two vehicles are closer), in [0, 1e4]; 0 counts none.
+        reward_v1: task v1's reward (:class:`~coordpf_env.reward_v1.RewardV1`); None
+            (the default) is reward v0 (:mod:`coordpf_env.reward`).
     """
 
     name: str = field(metadata=spec(Text()))
@@ -247,6 +250,8 @@ class Scenario:
     coordination: Coordination = field(default_factory=Coordination, metadata=spec(
         Instance((Coordination,))))
     separation: float = field(default=0.0, metadata=spec(Number(0.0, V.OFFSET_MAX, unit="m")))
+    reward_v1: RewardV1 | None = field(default=None, metadata=spec(Optional(
+        Instance((RewardV1,)))))
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -356,7 +361,8 @@ def scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """A JSON-ready description of a scenario (path class name included).
 
     Optional parts at their "off" defaults (``conditions`` None, the kinematic
-    ``vehicle``, S4's star ``coordination``, ``separation`` 0) are left out: a scenario
+    ``vehicle``, S4's star ``coordination``, ``separation`` 0, ``reward_v1`` None) are
+    left out: a scenario
     is described by what it sets, so adding an optional part to the library leaves the
     description of every scenario without it, and its :func:`config_hash`, as they are.
     """
@@ -371,6 +377,8 @@ def scenario_dict(scenario: Scenario) -> dict[str, Any]:
         del out["coordination"]  # S4's star
     if scenario.separation == 0.0:
         del out["separation"]
+    if scenario.reward_v1 is None:
+        del out["reward_v1"]  # reward v0
     if scenario.conditions is None:
         del out["conditions"]
     else:

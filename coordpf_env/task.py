@@ -6,6 +6,13 @@ PettingZoo ParallelEnv (one world), the Gymnasium adapters and the vector envs
 :func:`coordpf_env.simulate.simulate` runs it too. Actions are normalised, shape
 (W, N, 2) in [-1, 1] (:mod:`coordpf_env.actions`); components outside the box are
 clipped and counted; the views refuse non-finite values before they get here.
+
+The reward is v0's (:mod:`coordpf_env.reward`, computed in the compiled step) or, when
+the scenario sets ``reward_v1``, task v1's (:mod:`coordpf_env.reward_v1`): computed
+here from the compiled step's true errors; its shaping needs the potential of the state
+a step starts from, which the state carries (``aux[POTENTIAL]``, set at every start and
+restart; a state without it, e.g. one made by ``core.initial_state``, gets it from one
+evaluation at its first step).
 """
 
 from __future__ import annotations
@@ -14,11 +21,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coordpf_env import reward_v1 as R1
 from coordpf_env.arraytypes import BoolArray, Float32Array, FloatArray, IntArray
 from coordpf_env.core import Evaluation, FleetCore, FleetState, Frame
 from coordpf_env.infos import InfoSchema
-from coordpf_env.reward import TERMS
+from coordpf_env.reward import TERMS, term_errors
 from coordpf_env.scenario import Scenario
+
+#: ``FleetState.aux`` key of task v1's potential Phi(x) at the state (W, N)
+POTENTIAL = "reward_v1_potential"
 
 
 @dataclass
@@ -57,8 +68,16 @@ class FleetTask:
         index = self.core.minimal_index if self.minimal_obs else slice(None)
         self.obs_low = self.core.obs_low[index].astype(np.float32)
         self.obs_high = self.core.obs_high[index].astype(np.float32)
+        #: task v1's reward parameters (None: reward v0)
+        self.reward_v1 = scenario.reward_v1
+        #: the reward's terms, in order (the info keys ``reward_<term>``)
+        self.terms = TERMS if self.reward_v1 is None else R1.TERMS_V1
+        names = self.core.obs_names
+        self._bounds = {name: (float(self.core.obs_low[names.index(name)]),
+                               float(self.core.obs_high[names.index(name)]))
+                        for name in ("s_e", "y_e", "psi_e", "delta_s", "v", "v_d")}
         #: the per-vehicle info columns every view reports (:mod:`coordpf_env.infos`)
-        self.infos = InfoSchema(self.core)
+        self.infos = InfoSchema(self.core, self.terms)
 
     @property
     def num_worlds(self) -> int:
@@ -75,6 +94,8 @@ class FleetTask:
     def start(self, state: FleetState) -> tuple[FleetState, Frame, Float32Array]:
         """(state, frame, obs) of a fresh ``state``: an episode's first observation."""
         ev = self.evaluate(state)
+        if self.reward_v1 is not None:
+            state.aux[POTENTIAL] = self._potential(ev.frame)
         return state, ev.frame, ev.obs
 
     def evaluate(self, state: FleetState) -> Evaluation:
@@ -86,7 +107,13 @@ class FleetTask:
         ``fresh``, in place; returns the evaluation of ``fresh`` only (its rows, in order:
         the restarted worlds' first frame and observation)."""
         state.assign(worlds, fresh)
-        return self.evaluate(fresh)
+        ev = self.evaluate(fresh)
+        if self.reward_v1 is not None:
+            phi = (state.aux[POTENTIAL].copy() if POTENTIAL in state.aux
+                   else self._potential(self.core.frame(state)))
+            phi[worlds] = self._potential(ev.frame)
+            state.aux[POTENTIAL] = phi
+        return ev
 
     def step(self, state: FleetState, action: np.ndarray) -> StepResult:
         """One control period for every world under normalised ``action`` (W, N, 2).
@@ -98,7 +125,32 @@ class FleetTask:
         blown-up state.
         """
         new, cmd, ev = self.core.advance(state, action, self.minimal_obs)
-        terms = dict(zip(TERMS, ev.terms, strict=True))
-        return StepResult(new, ev.frame, ev.obs, ev.reward, terms, ev.terminated,
+        if self.reward_v1 is None:
+            terms = dict(zip(TERMS, ev.terms, strict=True))
+            reward = ev.reward
+        else:
+            phi = state.aux.get(POTENTIAL)
+            if phi is None:
+                phi = self._potential(self.core.frame(state))
+            terms, phi_next = R1.step_terms(self._scaled_errors(ev.frame), phi, cmd.action,
+                                            ev.terminated, self.scenario.reward,
+                                            self.reward_v1, self.scenario.dt)
+            reward = sum(terms.values(), np.zeros_like(phi_next))
+            new = FleetState(new.q, new.t, new.steps, {**new.aux, POTENTIAL: phi_next})
+        return StepResult(new, ev.frame, ev.obs, reward, terms, ev.terminated,
                           self.core.truncated(new) & ~ev.terminated, cmd.clipped, cmd.action,
                           cmd.accel, cmd.yaw_rate)
+
+    def _scaled_errors(self, frame: Frame) -> dict[str, FloatArray]:
+        """Task v1's z_k of a frame: the true errors, each quantity clipped to its
+        observation bounds (a finite cost from any state), over the term's scale."""
+        def column(name: str) -> FloatArray:
+            lo, hi = self._bounds[name]
+            return np.clip(np.nan_to_num(getattr(frame.obs, name)), lo, hi)
+
+        return R1.scaled_errors(term_errors(column))
+
+    def _potential(self, frame: Frame) -> FloatArray:
+        """Task v1's Phi at a frame, (W, N)."""
+        assert self.reward_v1 is not None
+        return R1.potential(self._scaled_errors(frame), self.scenario.reward, self.reward_v1)

@@ -22,11 +22,14 @@ import numpy as np
 
 from coordpf_env.arraytypes import Float32Array
 from coordpf_env.core import Evaluation, FleetState, Frame
+from coordpf_env.reward_v1 import task_v1
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import FleetTask, StepResult
 from coordpf_env.validate import HORIZON_MAX, STEPS_MAX, Flag, Integer, check, check_seed, fail
 
 Seeds = Sequence[int | None]
+#: the task versions an env view accepts (``version=``; the ids' suffixes)
+VERSIONS = ("v0", "v1")
 
 
 def agent_ids(n: int) -> list[str]:
@@ -41,12 +44,23 @@ def check_flag(name: str, value: Any) -> bool:
 
 def resolve_scenario(scenario: str | Scenario, max_cycles: int | None,
                      overrides: dict[str, Any], name: str = "max_cycles") -> Scenario:
-    """The scenario of an env view: a preset or Scenario, field overrides, optional step limit.
+    """The scenario of an env view: a preset or Scenario, the task version, field
+    overrides, optional step limit.
 
-    ``max_cycles`` (PettingZoo's name; ``name`` is the caller's, e.g.
-    ``max_episode_steps``) sets the horizon to ``max_cycles * dt``: an integer in
-    [1, 1e7] with ``max_cycles * dt <= 1e6 s``.
+    ``overrides["version"]`` (the ids' ``-v0`` / ``-v1``; default ``"v0"``): ``"v1"``
+    poses the scenario as task v1 (:func:`coordpf_env.reward_v1.task_v1`; a scenario that
+    already has ``reward_v1`` is kept), before the other overrides. ``max_cycles``
+    (PettingZoo's name; ``name`` is the caller's, e.g. ``max_episode_steps``) sets the
+    horizon to ``max_cycles * dt``: an integer in [1, 1e7] with ``max_cycles * dt <= 1e6 s``.
     """
+    overrides = dict(overrides)
+    version = overrides.pop("version", "v0")
+    if not isinstance(version, str) or version not in VERSIONS:
+        raise fail("version", version, f"one of {list(VERSIONS)} (the task version of the "
+                                       f"ids -v0 and -v1)")
+    if version == "v1":
+        base = get_scenario(scenario)
+        scenario = base if base.reward_v1 is not None else task_v1(base)
     if max_cycles is not None:
         max_cycles = check(name, max_cycles, Integer(1, STEPS_MAX))
         if "horizon" in overrides:

@@ -65,7 +65,7 @@ def test_every_registered_id_is_documented():
     from baselines import envs as upper
     from coordpf_env import registration as reg
 
-    ids = [reg.PETTINGZOO_ID, *reg.GYMNASIUM_ENVS, *upper.GYMNASIUM_ENVS]
+    ids = [reg.PETTINGZOO_ID, reg.PETTINGZOO_ID_V1, *reg.GYMNASIUM_ENVS, *upper.GYMNASIUM_ENVS]
     generated = tables.render("env-ids")
     for env_id in ids:
         assert f"`{env_id}`" in README

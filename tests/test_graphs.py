@@ -27,6 +27,7 @@ from coordpf_env.core import FleetCore, FleetState
 from coordpf_env.env import CoordPFParallelEnv
 from coordpf_env.graphs import Coordination
 from coordpf_env.metrics import episode_metrics, separation
+from coordpf_env.registration import NEWER_VERSION_NOTICE
 from coordpf_env.scenario import SCENARIOS, VehicleLimits, get_scenario, scenario_dict
 from coordpf_env.simulate import simulate
 
@@ -280,6 +281,7 @@ def test_gymnasium_check_env_on_graph_presets(name: str) -> None:
     register_envs()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=NEWER_VERSION_NOTICE)
         check_env(gymnasium.make(FLEET_ID, scenario=name).unwrapped)
 
 

@@ -2,29 +2,46 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import subprocess
 import sys
 import warnings
+from collections.abc import Iterator
 
 import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
-from baselines.envs import SINGLE_VEHICLE_ID, single_vehicle_env
+from baselines.envs import SINGLE_VEHICLE_ID, SINGLE_VEHICLE_ID_V1, single_vehicle_env
 from baselines.envs import register_envs as register_single_vehicle
 from baselines.lyapunov import LyapunovController
 from coordpf_env.env import parallel_env
 from coordpf_env.gym_env import FleetEnv, SingleVehicleEnv
 from coordpf_env.observation import MINIMAL_DIM, OBS_DIM
 from coordpf_env.policy import ZeroPolicy
-from coordpf_env.registration import FLEET_ID, PETTINGZOO_REGISTRY, register_envs
+from coordpf_env.registration import (
+    FLEET_ID,
+    FLEET_ID_V1,
+    NEWER_VERSION_NOTICE,
+    PETTINGZOO_REGISTRY,
+    register_envs,
+)
 from coordpf_env.reward import TERMS
 from coordpf_env.scenario import FixedStart, get_scenario
 from coordpf_env.simulate import simulate
 
-IDS = [FLEET_ID, SINGLE_VEHICLE_ID]
+IDS = [FLEET_ID, SINGLE_VEHICLE_ID, FLEET_ID_V1, SINGLE_VEHICLE_ID_V1]
+
+
+@contextlib.contextmanager
+def no_warnings() -> Iterator[None]:
+    """Every warning an error, except Gymnasium's newer-version notice."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=NEWER_VERSION_NOTICE)
+        yield
 
 
 @pytest.fixture(autouse=True)
@@ -36,8 +53,7 @@ def _registered() -> None:
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("scenario", ["paper", "fleet5"])
 def test_gymnasium_check_env_no_warnings(env_id: str, scenario: str) -> None:
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    with no_warnings():
         env = gymnasium.make(env_id, scenario=scenario)
         gym_check_env(env.unwrapped)  # with a spec: also checks every render mode
 
@@ -48,15 +64,13 @@ def test_sb3_check_env_no_warnings(env_id: str, scenario: str) -> None:
     pytest.importorskip("stable_baselines3", reason="SB3's env checker: the [rl] extra")
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    with no_warnings():
         sb3_check_env(gymnasium.make(env_id, scenario=scenario), warn=True)
         sb3_check_env(gymnasium.make(env_id, scenario=scenario).unwrapped, warn=True)
 
 
 def test_make_and_specs() -> None:
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    with no_warnings():
         register_envs()  # idempotent
         register_single_vehicle()
         fleet = gymnasium.make(FLEET_ID, scenario="line")

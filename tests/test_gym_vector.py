@@ -15,7 +15,7 @@ from gymnasium.vector import AutoresetMode
 from baselines.envs import SINGLE_VEHICLE_ID, single_vehicle_env, single_vehicle_vector_env
 from baselines.envs import register_envs as register_single_vehicle
 from coordpf_env.gym_env import FleetEnv
-from coordpf_env.registration import FLEET_ID, register_envs
+from coordpf_env.registration import FLEET_ID, NEWER_VERSION_NOTICE, register_envs
 from coordpf_env.scenario import SCENARIOS, get_scenario
 from coordpf_env.vector import FleetVectorEnv, SingleVehicleVectorEnv
 
@@ -131,6 +131,7 @@ def test_make_vec_uses_the_vector_entry_point() -> None:
     register_single_vehicle()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=NEWER_VERSION_NOTICE)
         fleet = gym.make_vec(FLEET_ID, num_envs=2, scenario="sine")
         single = gym.make_vec(SINGLE_VEHICLE_ID, num_envs=3, scenario="line", vehicle=2)
     assert isinstance(fleet.unwrapped, FleetVectorEnv) and fleet.num_envs == 2

@@ -107,25 +107,29 @@ def infos() -> str:
 
 
 def env_ids() -> str:
-    """Every registered id with its registry, entry point and summary."""
+    """Every registered id with its registry, task version, entry point and summary."""
     from coordpf_env import registration as reg
+
+    def task(env_id: str) -> str:
+        return reg.version_kwargs(env_id).get("version", "v0")
 
     rows = []
     pz = ", ".join(f"`{k}`" for k in reg.PETTINGZOO_ENVS)
-    rows.append((f"`{reg.PETTINGZOO_ID}`", f"PettingZoo ({pz}; 1.27+)",
-                 f"`{reg.PETTINGZOO_ENVS['parallel']}`",
-                 _first_line(_load(reg.PETTINGZOO_ENVS["parallel"]))))
+    for env_id in (reg.PETTINGZOO_ID, reg.PETTINGZOO_ID_V1):
+        rows.append((f"`{env_id}`", f"PettingZoo ({pz}; 1.27+)", task(env_id),
+                     f"`{reg.PETTINGZOO_ENVS['parallel']}`",
+                     _first_line(_load(reg.PETTINGZOO_ENVS["parallel"]))))
     from baselines import envs as upper
 
     for env_id, (entry, vector) in reg.GYMNASIUM_ENVS.items():
-        rows.append((f"`{env_id}`", "Gymnasium (`make`, `make_vec`)", f"`{entry}`",
-                     _first_line(_load(entry))))
+        rows.append((f"`{env_id}`", "Gymnasium (`make`, `make_vec`)", task(env_id),
+                     f"`{entry}`", _first_line(_load(entry))))
         del vector
     for env_id, (entry, vector) in upper.GYMNASIUM_ENVS.items():
         rows.append((f"`{env_id}`", "Gymnasium (`make`, `make_vec`; `import baselines`)",
-                     f"`{entry}`", _first_line(_load(entry))))
+                     task(env_id), f"`{entry}`", _first_line(_load(entry))))
         del vector
-    return _table(("id", "registry", "entry point", "what"), rows)
+    return _table(("id", "registry", "task", "entry point", "what"), rows)
 
 
 def _fmt_value(v: Any) -> str:
