@@ -196,7 +196,7 @@ class FleetCore:
         self.realised = (RealisedConditions(cond, self.n, scenario.dt, self.leader_speed)
                          if cond is not None else None)
         #: optional observation fields appended after the base layout (S8d: ``aoi``; S9:
-        #: ``r``, ``sway``, ``beta``)
+        #: ``r``, ``sway``, ``beta``; S10: the neighbour slots, last)
         self.extras = observation_extras(scenario)
         #: the full observation layout: base fields, then the extras
         self.obs_names: tuple[str, ...] = (*OBS_NAMES, *self.extras)
@@ -204,6 +204,9 @@ class FleetCore:
         self.minimal_names: tuple[str, ...] = (*MINIMAL_NAMES, *self.extras)
         #: positions of the minimal layout's fields in the full one
         self.minimal_index = np.array([self.obs_names.index(n) for n in self.minimal_names])
+        #: entries of the neighbour slots (S10: 3 K, appended after the compiled layout)
+        self.neighbour_entries = 3 * (self.graph.slots_observed if self.graph is not None
+                                      else 0)
         self.offset_paths = [OffsetPath(self.path, d, i) for i, d in enumerate(scenario.offsets)]
         self.lap = (np.array([p.length for p in self.offset_paths]) if self.path.closed else None)
         lim = scenario.limits
@@ -224,9 +227,12 @@ class FleetCore:
         self.kernel = self._kernel_constants()
         #: the compiled step's leading arguments: the path's arrays, then the fleet's
         self._fixed = (*self.path.kernel, *self.kernel)
-        rows = np.array([SK.ROW[n] for n in self.obs_names], dtype=np.int64)
-        mi = self.minimal_index
-        self._layouts = {False: ObservationLayout(rows, self.obs_low.copy(), self.obs_high.copy()),
+        # the compiled evaluation writes every entry but the neighbour slots (appended)
+        compiled = len(self.obs_names) - self.neighbour_entries
+        rows = np.array([SK.ROW[n] for n in self.obs_names[:compiled]], dtype=np.int64)
+        mi = self.minimal_index[:len(self.minimal_index) - self.neighbour_entries]
+        self._layouts = {False: ObservationLayout(rows, self.obs_low[:compiled].copy(),
+                                                  self.obs_high[:compiled].copy()),
                          True: ObservationLayout(rows[mi].copy(), self.obs_low[mi].copy(),
                                                  self.obs_high[mi].copy())}
         self._constant_leader: dict[int, tuple[FloatArray, FloatArray]] = {}
@@ -440,6 +446,20 @@ class FleetCore:
         return coordination_error(self.targets(seen + self.b).arc_length,
                                   self.targets(sigma).arc_length, self.lap)
 
+    def neighbour_observation(self, state: FleetState) -> FloatArray:
+        """The neighbour slots (W, N, 3 K) of ``state`` (S10), unclipped: per in-edge
+        i <- j, the coordination error s_i(eta_hat_j + b_i) - s_i(sigma_i) [m] (wrapped to
+        a lap on a closed path), the held packet's age [s] and the normalised weight."""
+        graph = self.graph
+        assert graph is not None
+        predicted, age = graph.received(state.aux, state.t)
+        i = graph.receiver
+        own = self.targets(state.q[SIGMA]).arc_length[:, i]
+        sig = predicted + self.b[i]
+        heard = offset_sample(self.path.evaluate(sig), sig, self.d[i], self.theta0).arc_length
+        error = coordination_error(heard, own, self.lap[i] if self.lap is not None else None)
+        return graph.neighbour_slots(error, age)
+
     def advance(self, state: FleetState, action: FloatArray, minimal: bool = False
                 ) -> tuple[FleetState, Commands, Evaluation]:
         """One task step: :meth:`step` under the normalised ``action`` (W, N, 2), then
@@ -526,6 +546,12 @@ class FleetCore:
         SK.evaluate(*self._fixed, q, state.steps, v1, v1_dot, sensed, meas,
                     linked, sigma_hat, aoi, graphed, datum, integral, pi, act, rewarded, rows,
                     low, high, truth, measured, extra, terms, reward, terminated, obs)
+        if self.neighbour_entries:  # S10: the neighbour slots, clipped like the rest
+            k = self.neighbour_entries
+            slots = np.clip(self.neighbour_observation(state), self.obs_low[-k:],
+                            self.obs_high[-k:])
+            slots[terminated & ~np.isfinite(slots).all(axis=(1, 2))] = 0.0
+            obs = np.concatenate([obs, slots.astype(np.float32)], axis=-1)
         return Evaluation(self._frame(truth, measured, extra), obs, terms, reward, terminated)
 
     def frame(self, state: FleetState) -> Frame:
@@ -594,7 +620,8 @@ class FleetCore:
         low[OBS_NAMES.index("v_d")] = 0.0
         extra_low, extra_high = [], []
         for name in self.extras:
-            if name == "aoi":  # at most the episode (the first datum is known at t = 0)
+            part = name.rsplit("_", 1)[-1] if name.startswith("nbr") else name
+            if part in ("aoi", "age"):  # at most the episode (the first datum is known at 0)
                 if self.graph is not None:
                     late = self.graph.max_age
                 else:
@@ -603,6 +630,12 @@ class FleetCore:
                     late = link.latency + link.period
                 extra_low.append(0.0)
                 extra_high.append(sc.horizon + late + sc.dt)
+            elif part == "ds":  # S10: a neighbour's coordination error, bounded as delta_s
+                extra_low.append(-ds)
+                extra_high.append(ds)
+            elif part == "w":  # S10: a normalised weight
+                extra_low.append(0.0)
+                extra_high.append(1.0)
             else:  # S9 fields
                 bound = self.model_bounds[name]
                 extra_low.append(-bound)

@@ -22,7 +22,7 @@ from coordpf_env import reward as _reward_module
 from coordpf_env.actions import ACTION_DIM, check_action, from_command
 from coordpf_env.core import PSI, V, X, Y
 from coordpf_env.infos import add_detail, info_table
-from coordpf_env.observation import MINIMAL_DIM, OBS_FIELDS
+from coordpf_env.observation import MINIMAL_DIM, observation_field
 from coordpf_env.paths import wrap_to_pi
 from coordpf_env.render import RENDER_MODES, TaskRenderer, check_render_mode
 from coordpf_env.scenario import SCENARIOS, Scenario, get_scenario
@@ -44,8 +44,7 @@ def observation_table(scenario: str | Scenario = "paper", minimal_obs: bool = Fa
     """
     task = FleetTask(get_scenario(scenario), 1, minimal_obs)
     rows = ["| index | name | unit | range | meaning |", "|---|---|---|---|---|"]
-    fields = {f.name: f for f in OBS_FIELDS}
-    for i, f in enumerate(fields[name] for name in task.obs_names):
+    for i, f in enumerate(observation_field(name) for name in task.obs_names):
         rows.append(f"| {i} | `{f.name}` | {f.unit} | [{task.obs_low[i]:.4g}, "
                     f"{task.obs_high[i]:.4g}] | {f.meaning} |")
     return "\n".join(rows)
@@ -305,7 +304,9 @@ Physical commands go through :meth:`action_from_command`.
 ## Observation Space
 ``Box(low, high, (D,), float32)`` per agent: the ten quantities below, then the
 scenario's optional fields (``aoi`` under S8d; ``r``, and ``sway`` and ``beta`` for
-the AUV, under S9), so D = 10 to 14 (``observation_names(scenario)``); with
+the AUV, under S9; in graph mode, S10, K neighbour slots ``nbr<k>_ds``, ``nbr<k>_age``,
+``nbr<k>_w`` last, K the graph's largest in-degree), so D = 10 to 14, plus 3 K
+(``observation_names(scenario)``); with
 ``minimal_obs=True`` the first {MINIMAL_DIM} (the paper's error space), then the
 optional fields. Values are clipped to the bounds, which depend on the scenario; for
 the ``paper`` preset (``observation_table(name)`` prints any preset's):
@@ -313,9 +314,10 @@ the ``paper`` preset (``observation_table(name)`` prints any preset's):
 {_indent(observation_table("paper"), 0)}
 
 ``state()`` is the global state for centralised critics: every agent's observation
-in agent order, then x, y [m], psi [rad] (wrapped to (-pi, pi]) and v [m/s] of every
-vehicle (float32, in the finite ``state_space``; the x, y bounds are the box every
-position of an episode can reach: the start widened by a horizon's drive at the top speed,
+in agent order (in graph mode: every vehicle's received errors and ages), then x,
+y [m], psi [rad] (wrapped to (-pi, pi]) and v [m/s] of every vehicle (float32, in
+the finite ``state_space``; the x, y bounds are the box every position of an
+episode can reach: the start widened by a horizon's drive at the top speed,
 intersected with the own paths' reachable extent widened by the corridor).
 
 ## Rewards

@@ -283,6 +283,13 @@ class RealisedGraph:
             deg[i] += w
         self.heard = deg > 0.0  # (N,) vehicles with in-neighbours
         self.mixing[self.heard] /= deg[self.heard, None]
+        #: (E,) each edge's normalised weight a_ij / sum_j a_ij
+        self.weight = self.mixing[self.receiver, np.arange(e)] if e else np.zeros(0)
+        #: (E,) each edge's neighbour slot: its rank among its receiver's in-edges (ascending j)
+        self.slot = np.array([int(np.count_nonzero(self.receiver[:k] == i))
+                              for k, i in enumerate(self.receiver.tolist())], dtype=np.int64)
+        #: K, the number of neighbour slots of the observation: the largest in-degree
+        self.slots_observed = int(self.slot.max()) + 1 if e else 0
         self.period = np.array([lk.period for lk in links])
         self.latency = np.array([lk.latency for lk in links])
         loss = np.array([lk.loss for lk in links])
@@ -379,6 +386,17 @@ class RealisedGraph:
         (W, N) where it hears nobody (S10)."""
         mixed = eta_edges @ self.mixing.T
         return np.where(self.heard, mixed, eta_own)
+
+    def neighbour_slots(self, error: FloatArray, age: FloatArray) -> FloatArray:
+        """The observation's neighbour slots (W, N, 3 K) from every edge's coordination
+        error and packet age (W, E): slot k of vehicle i holds (error, age, normalised
+        weight) of its k-th in-edge (ascending sender), zeros where i has fewer edges."""
+        w = error.shape[0]
+        out = np.zeros((w, self.n, self.slots_observed, 3))
+        out[:, self.receiver, self.slot, 0] = error
+        out[:, self.receiver, self.slot, 1] = age
+        out[:, self.receiver, self.slot, 2] = self.weight
+        return out.reshape(w, self.n, 3 * self.slots_observed)
 
     def ages(self, age: FloatArray) -> FloatArray:
         """Each vehicle's oldest held in-neighbour packet (W, N) [s] (0: hears nobody)."""

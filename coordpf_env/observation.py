@@ -16,10 +16,17 @@ after the base layout (full or minimal) when a scenario needs them
 (:func:`observation_extras`): ``aoi``, the age of the leader's datum, when sigma_1
 travels over a link (S8d); ``r``, ``sway``, ``beta`` for the dynamic vehicle models
 (S9). A scenario's layout is :func:`observation_names`.
+
+In graph mode (``Scenario.coordination`` not S4's star: the S10 code path) the layout
+ends with K neighbour slots (:data:`NEIGHBOUR_FIELDS`, K the graph's largest in-degree,
+:func:`neighbour_slots`): ``nbr<k>_ds``, ``nbr<k>_age``, ``nbr<k>_w`` for the k-th
+in-neighbour in ascending vehicle index, zero for an empty slot. They are not fields of
+:class:`Obs` (their number depends on the graph): :func:`neighbours` reads them.
 """
 
 from __future__ import annotations
 
+import re
 from typing import TYPE_CHECKING, Annotated, NamedTuple, get_type_hints
 
 import numpy as np
@@ -71,6 +78,20 @@ class Obs(NamedTuple):
         "rad", "sideslip atan2(sway, surge) = psi_W - psi (S9; auv3dof only)")] = None
 
 
+#: the neighbour slot's fields (S10), ``<k>`` standing for the slot index 0 .. K - 1
+NEIGHBOUR_FIELDS: tuple[ObsField, ...] = (
+    ObsField("nbr<k>_ds", "m", "coordination error from the k-th in-neighbour j (ascending "
+             "j): s_i(eta_hat_j + b_i) - s_i(sigma_i), the Delta s vehicle i would have if it "
+             "heard only j, from j's predicted packet (S10; wrapped to a lap like delta_s); "
+             "0 for an empty slot"),
+    ObsField("nbr<k>_age", "s", "age t - t_sent of the packet held from that neighbour (S8d "
+             "per edge, S10); 0 for an empty slot"),
+    ObsField("nbr<k>_w", "1", "its normalised weight a_ij / sum_j a_ij (S10); 0 for an "
+             "empty slot"),
+)
+_NEIGHBOUR = re.compile(r"nbr(\d+)_(ds|age|w)")
+
+
 def _fields() -> tuple[ObsField, ...]:
     hints = get_type_hints(Obs, include_extras=True)
     return tuple(ObsField(name, *hints[name].__metadata__[0]) for name in Obs._fields)
@@ -100,7 +121,37 @@ def observation_extras(scenario: Scenario) -> tuple[str, ...]:
     elif link is not None and scenario.n_vehicles > 1:
         extras.append("aoi")
     extras.extend(scenario.vehicle.obs_fields)  # S9: r (and sway, beta for the AUV)
+    extras.extend(neighbour_names(neighbour_slots(scenario)))  # S10: the neighbour slots
     return tuple(extras)
+
+
+def neighbour_slots(scenario: Scenario) -> int:
+    """K, the number of neighbour slots of a scenario's observation (S10): the graph's
+    largest in-degree in graph mode (coordination not S4's star, N > 1), else 0."""
+    coord = scenario.coordination
+    if coord.is_star or scenario.n_vehicles < 2:
+        return 0
+    return int((coord.adjacency(scenario.n_vehicles) > 0.0).sum(axis=1).max())
+
+
+def neighbour_names(k: int) -> tuple[str, ...]:
+    """The names of ``k`` neighbour slots, in layout order: nbr0_ds, nbr0_age, nbr0_w,
+    nbr1_ds, ..."""
+    return tuple(f.name.replace("<k>", str(slot)) for slot in range(k) for f in NEIGHBOUR_FIELDS)
+
+
+def observation_field(name: str) -> ObsField:
+    """The unit and meaning of a layout entry (an :class:`Obs` field or a neighbour slot's)."""
+    match = _NEIGHBOUR.fullmatch(name)
+    if match is not None:
+        f = next(f for f in NEIGHBOUR_FIELDS if f.name.endswith("_" + match.group(2)))
+        return ObsField(name, f.unit, f"slot k = {match.group(1)}: {f.meaning}")
+    fields = {f.name: f for f in OBS_FIELDS}
+    if name not in fields:
+        raise ValueError(f"unknown observation field {name!r}; the fields are "
+                         f"{[f.name for f in OBS_FIELDS]} and the neighbour slots nbr<k>_ds, "
+                         "nbr<k>_age, nbr<k>_w")
+    return fields[name]
 
 
 def observation_names(scenario: Scenario, minimal: bool = False) -> tuple[str, ...]:
@@ -122,4 +173,26 @@ def unpack(array: np.ndarray, names: tuple[str, ...] = OBS_NAMES) -> Obs:
             f"observation must have the full layout {names} (last dimension {len(names)}), "
             f"got shape {arr.shape}; a scenario's layout is observation_names(scenario)")
     cols = np.moveaxis(arr.astype(np.float64, copy=False), -1, 0)
-    return Obs(**dict(zip(names, cols, strict=True)))
+    return Obs(**{n: c for n, c in zip(names, cols, strict=True)
+                  if _NEIGHBOUR.fullmatch(n) is None})
+
+
+class Neighbours(NamedTuple):
+    """The neighbour slots of observation arrays (S10), each of shape (..., K)."""
+
+    ds: FloatArray  # [m] coordination error from each in-neighbour
+    age: FloatArray  # [s] age of its packet
+    w: FloatArray  # normalised weight (0: empty slot)
+
+
+def neighbours(array: np.ndarray, names: tuple[str, ...]) -> Neighbours:
+    """The neighbour slots of an array of shape (..., len(names)) laid out as ``names``
+    (``observation_names(scenario)``); K = 0 (empty arrays) outside graph mode."""
+    arr = np.asarray(array, dtype=np.float64)
+    if arr.shape[-1] != len(names):
+        raise ValueError(f"observation must have the layout {names} (last dimension "
+                         f"{len(names)}), got shape {arr.shape}")
+    index = {n: j for j, n in enumerate(names)}
+    k = sum(1 for n in names if n.endswith("_w") and _NEIGHBOUR.fullmatch(n) is not None)
+    cols = [[index[f"nbr{slot}_{part}"] for slot in range(k)] for part in ("ds", "age", "w")]
+    return Neighbours(*(arr[..., c] for c in cols))

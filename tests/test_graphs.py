@@ -169,16 +169,23 @@ def test_explicit_star_reproduces_s4_bit_for_bit() -> None:
     assert "coordination" not in scenario_dict(base)
     assert FleetCore(graph).graph is not None and FleetCore(base).graph is None
     envs = [CoordPFParallelEnv(sc) for sc in (base, graph)]
+    d = envs[0].task.obs_dim  # graph mode appends one neighbour slot (3 entries)
+    assert envs[1].task.obs_names[d:] == ("nbr0_ds", "nbr0_age", "nbr0_w")
+
+    def own(state: np.ndarray) -> bytes:  # the graph's state without the slots
+        obs = state[:n * (d + 3)].reshape(n, d + 3)[:, :d]
+        return np.concatenate([obs.ravel(), state[n * (d + 3):]]).tobytes()
+
     outs = [env.reset(seed=3)[0] for env in envs]
-    assert all(np.array_equal(outs[0][a], outs[1][a]) for a in outs[0])
+    assert all(np.array_equal(outs[0][a], outs[1][a][:d]) for a in outs[0])
     rng = np.random.default_rng(4)
     for _ in range(80):
         act = rng.uniform(-1.2, 1.2, (n, 2)).astype(np.float32)
         res = [env.step({a: act[i] for i, a in enumerate(env.agents)}) for env in envs]
         for a in res[0][0]:
-            assert res[0][0][a].tobytes() == res[1][0][a].tobytes()
+            assert res[0][0][a].tobytes() == res[1][0][a][:d].tobytes()
             assert res[0][1][a] == res[1][1][a]
-        assert envs[0].state().tobytes() == envs[1].state().tobytes()
+        assert envs[0].state().tobytes() == own(envs[1].state())
 
 
 # --------------------------------------------------------------------------- PI
@@ -286,7 +293,7 @@ def test_gymnasium_check_env_on_graph_presets(name: str) -> None:
 def test_lossy_graph_observes_the_age_of_information() -> None:
     from coordpf_env.observation import observation_names
 
-    assert observation_names(SCENARIOS["chain5_lossy"])[-1] == "aoi"
+    assert observation_names(SCENARIOS["chain5_lossy"])[-7] == "aoi"  # then 2 slots
     assert "aoi" not in observation_names(SCENARIOS["ring5"])
 
 
