@@ -54,7 +54,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from coordpf_env.conditions import Conditions
+from coordpf_env.conditions import Conditions, Link
+from coordpf_env.graphs import Coordination
 from coordpf_env.paths import Circle, Line, Sinusoid, racetrack
 from coordpf_env.scenario import (
     SCENARIOS,
@@ -107,7 +108,7 @@ TRAINING_CONFIG: dict = {
 MINI_CASES: tuple[tuple[str, int], ...] = (("circle", 0), ("circle", 1))
 #: The CI suite of v2: v1's two cases and one case under every condition at once.
 MINI_CASES_V2: tuple[tuple[str, int], ...] = (*MINI_CASES, ("circle@harsh", 0))
-SUITES = ("full", "mini", "dynamics")
+SUITES = ("full", "mini", "dynamics", "comm")
 
 
 def _hard() -> dict[str, Scenario]:
@@ -215,9 +216,58 @@ def _dynamics_axis() -> dict[str, Scenario]:
     return out
 
 
+#: The communication axis (SPEC S10), a suite of its own (``--suite comm``): topologies
+#: x per-edge Bernoulli loss x fleet size, fleet5's sinusoid with the followers 3 m
+#: apart on alternating sides (fleet8's spacing), k_v = 0.5, every edge an S8d link of
+#: its own (one packet a step). Case i of every topology and loss of a fleet size N
+#: starts from the same draw (:func:`pairing_name`: ``comm_n<N>``).
+COMM_TOPOLOGIES: tuple[str, ...] = ("star", "chain", "ring")
+#: per-edge packet loss probabilities of the comm axis
+COMM_LOSSES: tuple[float, ...] = (0.0, 0.3, 0.6)
+#: fleet sizes of the comm axis and their horizons [s]: about 6 time constants of the
+#: slowest topology's slowest consensus mode, the chain's, (2/pi) k_v lambda_min of its
+#: grounded normalised Laplacian (lambda_min = 0.293, 0.0761, 0.0251 for N = 3, 5, 8)
+COMM_HORIZONS: Mapping[int, float] = MappingProxyType({3: 120.0, 5: 300.0, 8: 800.0})
+COMM_PREFIX = "comm_n"
+
+
+def comm_name(n: int, topology: str, loss: float) -> str:
+    """The comm suite's scenario name: ``comm_n<N>_<topology>_loss<percent>``."""
+    return f"{COMM_PREFIX}{n}_{topology}_loss{round(100 * loss):02d}"
+
+
+def comm_scenario(n: int, topology: str, loss: float) -> Scenario:
+    """The comm axis' scenario of fleet size ``n``, ``topology`` and per-edge ``loss``."""
+    offsets = tuple(float(3 * ((k + 1) // 2) * (-1) ** (k + 1)) for k in range(n))
+    return Scenario(name=comm_name(n, topology, loss),
+                    path=Sinusoid(amplitude=6.0, wavelength=100.0), offsets=offsets, k_v=0.5,
+                    limits=VehicleLimits(v_max=2.5), start=RandomStart(),
+                    horizon=COMM_HORIZONS[n],
+                    coordination=Coordination(topology=topology, link=Link(loss=loss)))
+
+
+def _comm_axis() -> dict[str, Scenario]:
+    return {comm_name(n, t, p): comm_scenario(n, t, p)
+            for n in COMM_HORIZONS for t in COMM_TOPOLOGIES for p in COMM_LOSSES}
+
+
+def pairing_name(scenario_name: str) -> str:
+    """The name whose case seeds a suite scenario's cases take: a conditioned scenario
+    ``<base>@<condition>`` takes its base's, a comm scenario ``comm_n<N>_...`` its fleet
+    size's (``comm_n<N>``), every other scenario its own."""
+    base = split_name(scenario_name)[0]
+    if base.startswith(COMM_PREFIX):
+        return base.split("_", 2)[0] + "_" + base.split("_", 2)[1]
+    return base
+
+
 #: The scenarios of the dynamics suite of each version (none in v1).
 VERSION_DYNAMICS: Mapping[str, Mapping[str, Scenario]] = MappingProxyType({
     "v1": MappingProxyType({}), "v2": MappingProxyType(_dynamics_axis())})
+
+#: The scenarios of the comm suite of each version (none in v1).
+VERSION_COMM: Mapping[str, Mapping[str, Scenario]] = MappingProxyType({
+    "v1": MappingProxyType({}), "v2": MappingProxyType(_comm_axis())})
 
 #: Every scenario of the full suite of each version, in suite order.
 VERSION_SCENARIOS: Mapping[str, Mapping[str, Scenario]] = MappingProxyType({
@@ -346,7 +396,7 @@ def make_case(scenario_name: str, scenario: Scenario, index: int,
     A conditioned scenario ``<base>@<condition>`` takes the seed of its base's case
     (the same initial conditions under every condition).
     """
-    seed = case_seed(master_seed, split_name(scenario_name)[0], index)
+    seed = case_seed(master_seed, pairing_name(scenario_name), index)
     run = scenario
     if isinstance(scenario.start, FixedStart) and index > 0:
         run = dataclasses.replace(scenario, start=_jittered_start(scenario.start, seed))
@@ -357,13 +407,14 @@ def build_suite(name: str = "full", master_seed: int = MASTER_SEED,
                 cases_per_scenario: int = CASES_PER_SCENARIO,
                 scenarios: tuple[str, ...] | None = None,
                 version: str = SUITE_VERSION) -> Suite:
-    """The ``full``, ``mini`` or ``dynamics`` suite of ``version``.
+    """The ``full``, ``mini``, ``dynamics`` or ``comm`` suite of ``version``.
 
     Args:
         name: ``"full"`` (every scenario of :data:`VERSION_SCENARIOS` ``[version]``),
             ``"mini"`` (the cases of :data:`VERSION_MINI` ``[version]``, a subset of the
             full suite) or ``"dynamics"`` (every scenario of :data:`VERSION_DYNAMICS`
-            ``[version]``, from v2).
+            ``[version]``, from v2) or ``"comm"`` (every scenario of
+            :data:`VERSION_COMM` ``[version]``, from v2).
         master_seed: the seed every case seed derives from.
         cases_per_scenario: cases per scenario of the full suite (fewer only for
             quick looks; the published numbers use the default).
@@ -376,9 +427,10 @@ def build_suite(name: str = "full", master_seed: int = MASTER_SEED,
         raise ValueError(f"suite version must be one of {SUITE_VERSIONS}, got {version!r}")
     _check_int("master_seed", master_seed)
     _check_int("cases_per_scenario", cases_per_scenario, 1)
-    table = VERSION_DYNAMICS[version] if name == "dynamics" else VERSION_SCENARIOS[version]
-    if name == "dynamics" and not table:
-        raise ValueError(f"suite version {version!r} has no dynamics suite (from v2 on)")
+    table = {"dynamics": VERSION_DYNAMICS, "comm": VERSION_COMM}.get(
+        name, VERSION_SCENARIOS)[version]
+    if name in ("dynamics", "comm") and not table:
+        raise ValueError(f"suite version {version!r} has no {name} suite (from v2 on)")
     if scenarios is not None:
         unknown = sorted(set(scenarios) - set(table))
         if unknown:
@@ -411,7 +463,7 @@ def training_case(scenario_name: str, scenario: Scenario, index: int,
     _check_int("master_seed", master_seed)
     _check_int("index", index)
     ss = np.random.SeedSequence(master_seed,
-                                spawn_key=(zlib.crc32(split_name(scenario_name)[0].encode()),
+                                spawn_key=(zlib.crc32(pairing_name(scenario_name).encode()),
                                            index))
     seed = check_training_seed(int(ss.generate_state(1, np.uint64)[0]) % EVAL_SEED_MIN)
     run = scenario
@@ -426,13 +478,14 @@ def horizon_of(case: Case) -> float:
 
 
 __all__ = [
-    "CASES_PER_SCENARIO", "CONDITIONS", "CONDITION_BASES", "Case", "DYNAMICS_PRESETS",
-    "EVAL_SEED_MIN", "VERSION_DYNAMICS",
+    "CASES_PER_SCENARIO", "COMM_HORIZONS", "COMM_LOSSES", "COMM_TOPOLOGIES", "CONDITIONS",
+    "CONDITION_BASES", "Case", "DYNAMICS_PRESETS", "EVAL_SEED_MIN", "VERSION_DYNAMICS",
     "FIXED_JITTER", "HARD_SCENARIOS", "MASTER_SEED", "MINI_CASES", "MINI_CASES_V2",
     "NO_CONDITION", "SUITES", "SUITE_SCENARIOS", "SUITE_VERSION", "SUITE_VERSIONS", "Suite",
     "TRAINING_CONFIG", "TRAINING_CURRICULUM", "TRAINING_PRESETS", "TUNING_SEED", "VERSION_MINI",
-    "VERSION_SCENARIOS", "build_suite", "case_seed", "check_training_seed", "conditioned",
-    "has_condition_axis", "horizon_of", "make_case", "split_name", "training_case",
+    "VERSION_COMM", "VERSION_SCENARIOS", "build_suite", "case_seed", "check_training_seed",
+    "comm_name", "comm_scenario", "conditioned", "has_condition_axis", "horizon_of",
+    "make_case", "pairing_name", "split_name", "training_case",
 ]
 
 

@@ -1,6 +1,6 @@
 """``coordpf bench``: every policy on the same held-out cases, with statistics and figures.
 
-    coordpf bench [--suite full|mini] [--suite-version v1|v2] [--policy lyapunov]
+    coordpf bench [--suite full|mini|dynamics|comm] [--suite-version v1|v2] [--policy lyapunov]
                   [--policy lyapunov:gamma=0.1]
                   [--policy runs/NAME ...] [--policy ppo=runs/a,runs/b,runs/c] [--floors]
                   [--out bench_out/] [--workers K | --ray [ADDRESS]] [--seed S] [--trust]
@@ -442,9 +442,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "SB3 folder (*.zip, *.pkl) needs --trust (loading it runs code "
                              "stored in its files).")
     p.add_argument("--suite", choices=SUITES, default="full",
-                   help="evaluation suite: full, the few cases CI runs (mini), or the vehicle "
+                   help="evaluation suite: full, the few cases CI runs (mini), the vehicle "
                         "dynamics presets of SPEC S9 (dynamics, v2; the policies must act on "
-                        "force/torque models: lyapunov is backstepping there) (default full)")
+                        "force/torque models: lyapunov is backstepping there), or the "
+                        "communication graphs of SPEC S10 (comm, v2: star/chain/ring x "
+                        "per-edge loss 0/30/60 %% x N = 3/5/8) (default full)")
     p.add_argument("--suite-version", choices=SUITE_VERSIONS, default=SUITE_VERSION,
                    help=f"suite version (default {SUITE_VERSION}, the latest; v1 is "
                         "reproduced byte for byte)")

@@ -40,6 +40,7 @@ exclude_patterns = [
     "learners*/*.md",
     "results/*/*.md",
     "baselines/*/*.md",
+    "graphs/*/*.md",
 ]
 
 # MyST: $...$ / $$...$$ maths (docs/maths.md), anchors for the in-page links (#s1-vehicle)

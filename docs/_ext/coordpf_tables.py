@@ -240,6 +240,30 @@ def conditions(file: str, metric: str = "formation_rms_last_half", exclude: str 
     return _table(("condition", *(f"`{x}`" for x in labels)), rows)
 
 
+def comm(file: str, metric: str = "formation_final") -> str:
+    """A comm run's table: per fleet size and topology, the mean [95% CI] of ``metric``
+    of every policy at each per-edge loss (the scenarios ``comm_n<N>_<topology>_loss<p>``)."""
+    doc = _json(file)
+    agg = doc["aggregates"]
+    names = re.compile(r"comm_n(\d+)_(\w+?)_loss(\d+)")
+    cells: dict[tuple[int, str, str], dict[int, str]] = {}
+    losses: set[int] = set()
+    for group, per in agg.items():
+        m = names.fullmatch(group)
+        if m is None:
+            continue
+        n, topology, loss = int(m.group(1)), m.group(2), int(m.group(3))
+        losses.add(loss)
+        for label, stats in per.items():
+            cells.setdefault((n, topology, label), {})[loss] = _ci(stats[metric])
+    order = list(dict.fromkeys(m.group(2) for g in agg if (m := names.fullmatch(g))))
+    keys = sorted(cells, key=lambda k: (k[0], order.index(k[1])))
+    rows = [(n, topology, f"`{label}`", *(cells[(n, topology, label)][q] for q in sorted(losses)))
+            for n, topology, label in keys]
+    return _table(("N", "topology", "policy", *(f"loss {q} %" for q in sorted(losses))), rows,
+                  "rll" + "r" * len(losses))
+
+
 def command(file: str) -> str:
     """The command line and wall time recorded in a results.json (its ``--out`` shown as
     the committed folder that holds the file)."""
@@ -347,7 +371,7 @@ TABLES: dict[str, Callable[..., str]] = {
     "demo": demo,
     "observation": observation, "reward": reward, "infos": infos, "env-ids": env_ids,
     "scenarios": scenarios, "fields": fields, "suite": suite, "improvement": improvement,
-    "conditions": conditions, "command": command, "learners": learners,
+    "conditions": conditions, "command": command, "learners": learners, "comm": comm,
     "dynamics-figures": dynamics_figures, "headroom": headroom,
 }
 
