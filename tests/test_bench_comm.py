@@ -67,3 +67,49 @@ def test_bench_runs_the_comm_suite(tmp_path: Path) -> None:
     seeds = {r["scenario"]: sorted(r["seed"] for r in rows if r["scenario"] == s)
              for s in names.split(",") for r in rows}
     assert seeds["comm_n3_chain_loss30"] == seeds["comm_n3_ring_loss60"]
+
+
+def _made_up_results() -> dict:
+    """A comm results.json's content with made-up aggregates (final error = N * loss)."""
+    agg = {}
+    for n in bc.COMM_HORIZONS:
+        for t in bc.COMM_TOPOLOGIES:
+            for q in bc.COMM_LOSSES:
+                cell = {}
+                for m in ("formation_final", "formation_rms"):
+                    v = n * (q + 0.1)
+                    cell[m] = {"mean": v, "mean_lo": 0.9 * v, "mean_hi": 1.1 * v}
+                agg[bc.comm_name(n, t, q)] = {"lyapunov": cell, "ilos": cell}
+    return {"suite": "comm", "aggregates": agg, "policies": {"lyapunov": {}, "ilos": {}}}
+
+
+def test_comm_formation_figure_from_made_up_results(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    from benchmarks.comm_figures import plot_formation
+
+    path = plot_formation(_made_up_results(), tmp_path)
+    assert path.name == "comm_formation.png" and path.stat().st_size > 10_000
+
+
+def test_comm_table_reads_every_cell(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+    import json
+
+    from tests.sources import REPO
+
+    if REPO is None:
+        pytest.skip("needs the repository checkout's docs/_ext")
+    spec = importlib.util.spec_from_file_location(
+        "coordpf_tables", Path(REPO) / "docs" / "_ext" / "coordpf_tables.py")
+    assert spec is not None and spec.loader is not None
+    tables = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tables)
+    doc = _made_up_results()
+    (tmp_path / "r.json").write_text(json.dumps(doc))
+    monkeypatch.setattr(tables, "DOCS", tmp_path)
+    lines = tables.comm("r.json").splitlines()
+    assert lines[0] == "| N | topology | policy | loss 0 % | loss 30 % | loss 60 % |"
+    assert len(lines) == 2 + 3 * 3 * 2
+    assert lines[2] == ("| 3 | star | `lyapunov` | 0.3 [0.27, 0.33] | 1.2 [1.08, 1.32] | "
+                        "2.1 [1.89, 2.31] |")
+    assert lines[-1].startswith("| 8 | ring | `ilos` | 0.8 [0.72, 0.88] |")
