@@ -195,6 +195,12 @@ def summarise(rungs: Sequence[Rung], scores: dict[tuple[str, str], np.ndarray],
                 row["ratio_to_law"] = row["formation_rms"][0] / stats.iqm(law[0])
                 row["poi_law"] = [float(v) for v in stats.probability_of_improvement(
                     arr[0], law[0], n_boot=n_boot)]
+                row["versus"] = {
+                    label_b: {"ratio": row["formation_rms"][0] / stats.iqm(scores[k][0]),
+                              "poi": [float(v) for v in stats.probability_of_improvement(
+                                  arr[0], scores[k][0], n_boot=n_boot)]}
+                    for k in sorted(scores) if k[1] == sname
+                    for label_b in [k[0]] if label_b.endswith(f"@{rung.dt:g}")}
                 row["per_seed"] = [{"run": run, "wall_s": wall_seconds(run),
                                     "formation_rms_iqm": stats.iqm(arr[0, k]),
                                     "formation_rms_last_half_iqm": stats.iqm(arr[1, k]),
@@ -226,6 +232,16 @@ def markdown(rows: Sequence[dict[str, Any]], cases: int) -> str:
         lines.append(f"| {r['rung']} | {r['scenario']} | {r['seeds']} | {period} | "
                      f"{_ci(r['formation_rms'])} | {_ci(r['formation_rms_last_half'])} | "
                      f"{_ci(r['success'])} | {ratio} | {poi} | {wall} |")
+    versus = [r for r in rows if r.get("versus")]
+    if versus:
+        lines += ["", "Each rung against every opponent at its control period: ratio of "
+                  "formation-RMS IQMs, P(rung better) per seed and case [95% CI].", "",
+                  "| rung | scenario | opponent | rung / opponent | P(rung better) |",
+                  "|---|---|---|---:|---|"]
+        for r in versus:
+            for label, v in r["versus"].items():
+                lines.append(f"| {r['rung']} | {r['scenario']} | {label} | "
+                             f"{v['ratio']:.3f} | {_ci(v['poi'])} |")
     return "\n".join(lines) + "\n"
 
 

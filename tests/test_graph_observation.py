@@ -32,6 +32,7 @@ from coordpf_env.observation import (
     observation_names,
     unpack,
 )
+from coordpf_env.registration import NEWER_VERSION_NOTICE
 from coordpf_env.scenario import get_scenario
 from coordpf_env.simulate import simulate
 
@@ -192,6 +193,7 @@ def test_gymnasium_single_vehicle_check_env_on_graph_presets(name: str) -> None:
     register_envs()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=NEWER_VERSION_NOTICE)
         for minimal in (False, True):
             env = gymnasium.make(SINGLE_VEHICLE_ID, scenario=name, vehicle=1, minimal_obs=minimal)
             check_env(env.unwrapped)

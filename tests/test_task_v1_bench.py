@@ -17,6 +17,7 @@ from benchmarks.task_v1 import (
     at_period,
     held_out,
     main,
+    markdown,
     parse_rung,
     summarise,
     wall_seconds,
@@ -81,6 +82,14 @@ def test_summarise_ratio_uses_the_law_at_the_rungs_period(tmp_path: Path) -> Non
     assert [s["success"] for s in row["per_seed"]] == list(arr[2].mean(axis=1))
     assert {r["rung"] for r in rows} == {"R", "ilos@0.05", "ilos@0.25", "lyapunov@0.05",
                                          "lyapunov@0.25"}
+    # against every opponent at the rung's period only; P by hand (one opponent row)
+    assert sorted(row["versus"]) == ["ilos@0.25", "lyapunov@0.25"]
+    ilos = scores[("ilos@0.25", "paper")][0]
+    assert row["versus"]["ilos@0.25"]["ratio"] == pytest.approx(stats.iqm(arr[0])
+                                                                / stats.iqm(ilos))
+    assert row["versus"]["ilos@0.25"]["poi"][0] == pytest.approx(
+        np.mean(arr[0] < ilos[0][None, :]))
+    assert "| R | paper | ilos@0.25 |" in markdown(rows, 8)
 
 
 def test_wall_seconds_without_wall_json(tmp_path: Path) -> None:
