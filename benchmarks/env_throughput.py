@@ -8,7 +8,9 @@ For N in {2, 4, 8} vehicles (a preset with N formation offsets; default ``sine``
 - ``FleetCore.step`` with one world and with ``--worlds`` worlds (the integrator only).
 
 Then the same cells (N = 2) for each vehicle model (SPEC S9: kinematic,
-dynamic_unicycle, auv3dof), interleaved, with the ratio to the kinematic model.
+dynamic_unicycle, auv3dof), interleaved, with the ratio to the kinematic model, and
+``FleetTask.step`` at task v1's period with reward v0 and with reward v1 (the cost of
+reward v1, computed in numpy after the compiled step).
 Prints markdown tables and the machine it ran on. Usage::
 
     python -m benchmarks.env_throughput [--preset sine] [--seconds 1.0] [--worlds 1024]
@@ -18,6 +20,7 @@ Prints markdown tables and the machine it ran on. Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import sys
@@ -28,6 +31,7 @@ import numpy as np
 
 from baselines.lyapunov import lyapunov_policy
 from coordpf_env.env import CoordPFParallelEnv
+from coordpf_env.reward_v1 import task_v1
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import FleetTask
 from coordpf_env.vehicles import VEHICLE_NAMES
@@ -70,11 +74,11 @@ def env_rate(sc: Scenario, seconds: float, controller: bool) -> float:
     return rate(step, seconds)
 
 
-def task_rate(sc: Scenario, seconds: float) -> float:
-    task = FleetTask(sc, 1)
+def task_rate(sc: Scenario, seconds: float, worlds: int = 1) -> float:
+    task = FleetTask(sc, worlds)
     rng = np.random.default_rng(0)
     holder = {"state": task.reset(rng)[0]}
-    action = rng.uniform(-1.0, 1.0, (1, sc.n_vehicles, 2))
+    action = rng.uniform(-1.0, 1.0, (worlds, sc.n_vehicles, 2))
 
     def step() -> None:
         res = task.step(holder["state"], action)
@@ -140,8 +144,31 @@ def main(argv: list[str] | None = None) -> int:
               f"| {core_w:,.0f} | {env_random / core1:.2f} |", flush=True)
     if not args.no_models:
         print(model_table(args.preset, args.seconds / 2, w, args.rounds))
+    print(reward_table(args.preset, args.seconds / 2, w, args.rounds))
     print(f"\nmachine: {machine()}")
     return 0
+
+
+def reward_table(preset: str, seconds: float, worlds: int, rounds: int) -> str:
+    """``FleetTask.step`` of ``preset`` posed as task v1 with reward v1 and with reward v0
+    (the same period and dynamics: the cost of reward v1 alone), N = 2, interleaved."""
+    v1 = task_v1(get_scenario(preset, offsets=OFFSETS[2], along_offsets=None, horizon=1000.0))
+    v0 = dataclasses.replace(v1, reward_v1=None)
+    cells: dict[tuple[str, int], list[float]] = {}
+    for _ in range(rounds):
+        for label, sc in (("reward v0", v0), ("reward v1", v1)):
+            for w in (1, worlds):
+                cells.setdefault((label, w), []).append(task_rate(sc, seconds, w) * w)
+    med = {k: float(np.median(v)) for k, v in cells.items()}
+    lines = [f"\nFleetTask.step of {preset!r} at task v1's period, reward v0 against reward v1 "
+             f"(median of {rounds} interleaved rounds; world-steps/s)\n",
+             f"| reward | W=1 | W={worlds} |", "|---|---|---|"]
+    for label in ("reward v0", "reward v1"):
+        lines.append(f"| {label} | {med[(label, 1)]:,.0f} "
+                     f"({med[(label, 1)] / med[('reward v0', 1)]:.2f}x) | "
+                     f"{med[(label, worlds)]:,.0f} "
+                     f"({med[(label, worlds)] / med[('reward v0', worlds)]:.2f}x) |")
+    return "\n".join(lines)
 
 
 def model_table(preset: str, seconds: float, worlds: int, rounds: int) -> str:

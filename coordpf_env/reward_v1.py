@@ -33,7 +33,9 @@ its scale c_k; ``w_k`` the scenario's :class:`~coordpf_env.scenario.RewardWeight
   for ever (the scale of the return); a number charges that much; ``"none"`` nothing.
 
 The reward's terms (:data:`TERMS_V1`) sum to it: ``-dt`` times each penalised term's
-cost (and the effort's), the shaping ``progress`` and the ``termination``.
+cost (and the effort's), the shaping ``progress`` and the ``termination``. It is
+computed in one compiled pass per step (:class:`RewardKernel`) from the compiled step's
+true quantities; :func:`rho` is the one statement of the kernels (numpy and compiled).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ import numpy as np
 
 from coordpf_env import validate as V
 from coordpf_env.arraytypes import FloatArray
+from coordpf_env.jit import compiled, equation, njit
 from coordpf_env.reward import CAP, PENALTIES, TERMS
 from coordpf_env.validate import AnyOf, Choice, Number, spec, validate_fields
 
@@ -114,44 +117,22 @@ def task_v1(scenario: Scenario, reward: RewardV1 | None = None) -> Scenario:
                                reward_v1=reward if reward is not None else RewardV1())
 
 
+@equation
+def rho(z: FloatArray, kernel_id: int) -> FloatArray:
+    """rho(z) of kernel number ``kernel_id`` (its index in :data:`KERNELS`)."""
+    h = np.sqrt(1.0 + z * z) - 1.0
+    if kernel_id == 0:
+        return np.minimum(h, CAP) / CAP
+    if kernel_id == 1:
+        return h / CAP
+    return z * z / (2.0 * CAP)
+
+
 def kernel(z: FloatArray, name: str) -> FloatArray:
     """rho(z) of the kernel ``name`` (:data:`KERNELS`), elementwise."""
-    if name == "capped":
-        return np.minimum(np.sqrt(1.0 + z * z) - 1.0, CAP) / CAP
-    if name == "huber":
-        return (np.sqrt(1.0 + z * z) - 1.0) / CAP
-    if name == "quadratic":
-        return z * z / (2.0 * CAP)
-    raise ValueError(f"kernel must be one of {list(KERNELS)}, got {name!r}")
-
-
-def scaled_errors(errors: Mapping[str, FloatArray]) -> dict[str, FloatArray]:
-    """z_k = x_k / c_k per penalised term, from term -> error x_k
-    (:func:`coordpf_env.reward.term_errors`)."""
-    return {p.term: np.asarray(errors[p.term], dtype=np.float64) / p.scale for p in PENALTIES}
-
-
-def potential(z: Mapping[str, FloatArray], weights: RewardWeights, spec_: RewardV1
-              ) -> FloatArray:
-    """Phi = -progress * sum_k w_k rho(z_k) (0 without shaping)."""
-    total = sum((getattr(weights, t) * kernel(x, spec_.kernel) for t, x in z.items()),
-                np.zeros(np.shape(next(iter(z.values())))))
-    return -spec_.progress * total
-
-
-def term_costs(z: Mapping[str, FloatArray], action: FloatArray, weights: RewardWeights,
-               spec_: RewardV1) -> dict[str, FloatArray]:
-    """term -> its part of cost(x', u): w_k [rho(z_k) + precision log(1 + |z_k| / eps)] per
-    penalised term, and ``effort`` w_u |u|^2 / 2 of the action (clipped to [-1, 1])."""
-    out = {}
-    for t, x in z.items():
-        c = kernel(x, spec_.kernel)
-        if spec_.precision > 0:
-            c = c + spec_.precision * np.log1p(np.abs(x) / spec_.eps)
-        out[t] = getattr(weights, t) * c
-    u = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-    out["effort"] = weights.effort * 0.5 * np.sum(u * u, axis=-1)
-    return out
+    if name not in KERNELS:
+        raise ValueError(f"kernel must be one of {list(KERNELS)}, got {name!r}")
+    return rho(np.asarray(z, dtype=np.float64), KERNELS.index(name))
 
 
 def team_share(cost: FloatArray, team: float) -> FloatArray:
@@ -171,25 +152,131 @@ def termination_charge(terminal_cost: FloatArray, dt: float, spec_: RewardV1) ->
     return np.full_like(c, float(spec_.termination))
 
 
-def step_terms(z_next: Mapping[str, FloatArray], phi_prev: FloatArray, action: FloatArray,
-               terminated: np.ndarray, weights: RewardWeights, spec_: RewardV1, dt: float
-               ) -> tuple[dict[str, FloatArray], FloatArray]:
-    """The reward's terms (:data:`TERMS_V1` -> (W, N)) of a step, and Phi(x').
+#: the quantities the reward reads, in the order the compiled kernel takes them: the
+#: penalised terms' errors (PENALTIES order) and the speed term's reference
+QUANTITIES: tuple[str, ...] = (*(p.error for p in PENALTIES),
+                               *(p.reference for p in PENALTIES if p.reference))
+# the compiled kernel reads its arguments in this order (reward.PENALTIES' terms)
+assert QUANTITIES == ("y_e", "psi_e", "s_e", "delta_s", "v", "v_d"), QUANTITIES
+_rho = compiled(rho)
 
-    Args:
-        z_next: the scaled errors after the step (:func:`scaled_errors`), (W, N) each.
-        phi_prev: Phi(x) before the step, (W, N).
-        action: the clipped normalised actions (W, N, 2).
-        terminated: (W,) worlds that left the corridor at this step.
-        weights, spec_: the scenario's weights and task v1 parameters.
-        dt: the control period [s].
-    """
-    costs = {t: team_share(c, spec_.team)
-             for t, c in term_costs(z_next, action, weights, spec_).items()}
-    terms = {t: -dt * c for t, c in costs.items()}
-    phi_next = potential(z_next, weights, spec_)
-    terms["progress"] = spec_.gamma * phi_next - phi_prev
-    total = sum(costs.values(), np.zeros_like(phi_next))
-    charge = termination_charge(total, dt, spec_)
-    terms["termination"] = np.where(np.asarray(terminated)[:, None], -charge, 0.0)
-    return terms, phi_next
+
+class RewardKernel:
+    """Reward v1 of one scenario, compiled: :meth:`terms` of a step and :meth:`potential`
+    of a state, from the true quantities of a frame (:data:`QUANTITIES`), each clipped
+    to its bounds ``low``/``high`` (non-finite values as ``np.nan_to_num``)."""
+
+    def __init__(self, spec_: RewardV1, weights: RewardWeights, dt: float,
+                 low: FloatArray, high: FloatArray) -> None:
+        self.spec, self.dt = spec_, float(dt)
+        self.low = np.ascontiguousarray(low, dtype=np.float64)
+        self.high = np.ascontiguousarray(high, dtype=np.float64)
+        self.scales = np.array([p.scale for p in PENALTIES])
+        self.weights = np.array([*(getattr(weights, p.term) for p in PENALTIES),
+                                 weights.effort])
+        term = spec_.termination
+        self.mode = 0 if term == "discounted" else 1 if term == "none" else 2
+        self.charge = 0.0 if isinstance(term, str) else float(term)
+        self.kernel_id = KERNELS.index(spec_.kernel)
+
+    def terms(self, q: tuple[FloatArray, ...], action: FloatArray, terminated: np.ndarray,
+              phi_prev: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(the reward's terms (len(TERMS_V1), W, N), Phi after the step (W, N)).
+
+        Args:
+            q: the true quantities after the step, (W, N) each, in :data:`QUANTITIES` order.
+            action: the clipped normalised actions (W, N, 2).
+            terminated: (W,) worlds that left the corridor at this step.
+            phi_prev: Phi before the step (W, N).
+        """
+        w, n = np.shape(q[0])
+        out = np.empty((len(TERMS_V1), w, n))
+        phi = np.empty((w, n))
+        s = self.spec
+        y_e, psi_e, s_e, delta_s, v, v_d = (np.ascontiguousarray(x, dtype=np.float64)
+                                            for x in q)
+        _reward_v1(y_e, psi_e, s_e, delta_s, v, v_d, self.low, self.high, self.scales,
+                   self.weights, self.kernel_id, s.precision, s.eps, s.progress, s.gamma,
+                   s.team, self.mode, self.charge, self.dt,
+                   np.ascontiguousarray(action, dtype=np.float64),
+                   np.ascontiguousarray(terminated, dtype=np.bool_),
+                   np.ascontiguousarray(phi_prev, dtype=np.float64), out, phi)
+        return out, phi
+
+    def potential(self, q: tuple[FloatArray, ...]) -> FloatArray:
+        """Phi of a state from its true quantities, (W, N)."""
+        w, n = np.shape(q[0])
+        return self.terms(q, np.zeros((w, n, 2)), np.zeros(w, dtype=np.bool_),
+                          np.zeros((w, n)))[1]
+
+
+@njit
+def _clip(x: float, lo: float, hi: float) -> float:
+    if x != x:
+        return 0.0
+    return min(max(x, lo), hi)
+
+
+@njit
+def _penalty(out: np.ndarray, k: int, w: int, i: int, x: float, scales: np.ndarray,
+             weights: np.ndarray, kernel_id: int, precision: float, eps: float) -> float:
+    """Term k's cost w_k [rho(z) + precision log(1 + |z| / eps)] into ``out[k, w, i]``;
+    returns its share of the potential's sum, w_k rho(z)."""
+    z = x / scales[k]
+    r = _rho(z, kernel_id)
+    c = r + precision * np.log1p(abs(z) / eps) if precision > 0 else r
+    out[k, w, i] = weights[k] * c
+    return weights[k] * r
+
+
+@njit
+def _reward_v1(y_e: np.ndarray, psi_e: np.ndarray, s_e: np.ndarray, delta_s: np.ndarray,
+               v: np.ndarray, v_d: np.ndarray, low: np.ndarray, high: np.ndarray,
+               scales: np.ndarray, weights: np.ndarray, kernel_id: int, precision: float,
+               eps: float, progress: float, gamma: float, team: float, mode: int,
+               charge: float, dt: float, action: np.ndarray, terminated: np.ndarray,
+               phi_prev: np.ndarray, out: np.ndarray, phi: np.ndarray) -> None:
+    """The module docstring's reward per vehicle into ``out`` (TERMS_V1, W, N) and Phi
+    after the step into ``phi`` (W, N); the quantities in :data:`QUANTITIES` order."""
+    w_count, n = y_e.shape
+    costs = len(PENALTIES) + 1  # the penalties and the effort
+    for w in range(w_count):
+        for i in range(n):
+            shaped = (
+                _penalty(out, 0, w, i, _clip(y_e[w, i], low[0], high[0]), scales, weights,
+                         kernel_id, precision, eps)
+                + _penalty(out, 1, w, i, _clip(psi_e[w, i], low[1], high[1]), scales,
+                           weights, kernel_id, precision, eps)
+                + _penalty(out, 2, w, i, _clip(s_e[w, i], low[2], high[2]), scales, weights,
+                           kernel_id, precision, eps)
+                + _penalty(out, 3, w, i, _clip(delta_s[w, i], low[3], high[3]), scales,
+                           weights, kernel_id, precision, eps)
+                + _penalty(out, 4, w, i, _clip(v[w, i], low[4], high[4])
+                           - _clip(v_d[w, i], low[5], high[5]), scales, weights, kernel_id,
+                           precision, eps))
+            u0 = min(max(action[w, i, 0], -1.0), 1.0)
+            u1 = min(max(action[w, i, 1], -1.0), 1.0)
+            out[costs - 1, w, i] = weights[costs - 1] * 0.5 * (u0 * u0 + u1 * u1)
+            phi[w, i] = -progress * shaped
+        if team != 0.0:
+            for k in range(costs):
+                mean = 0.0
+                for i in range(n):
+                    mean += out[k, w, i]
+                mean /= n
+                for i in range(n):
+                    out[k, w, i] = (1.0 - team) * out[k, w, i] + team * mean
+        for i in range(n):
+            total = 0.0
+            for k in range(costs):
+                total += out[k, w, i]
+                out[k, w, i] = -dt * out[k, w, i]
+            out[costs, w, i] = gamma * phi[w, i] - phi_prev[w, i]
+            if not terminated[w]:
+                out[costs + 1, w, i] = 0.0
+            elif mode == 0:
+                out[costs + 1, w, i] = -dt * total / (1.0 - gamma)
+            elif mode == 1:
+                out[costs + 1, w, i] = 0.0
+            else:
+                out[costs + 1, w, i] = -charge

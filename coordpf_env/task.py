@@ -25,7 +25,7 @@ from coordpf_env import reward_v1 as R1
 from coordpf_env.arraytypes import BoolArray, Float32Array, FloatArray, IntArray
 from coordpf_env.core import Evaluation, FleetCore, FleetState, Frame
 from coordpf_env.infos import InfoSchema
-from coordpf_env.reward import TERMS, term_errors
+from coordpf_env.reward import TERMS
 from coordpf_env.scenario import Scenario
 
 #: ``FleetState.aux`` key of task v1's potential Phi(x) at the state (W, N)
@@ -72,10 +72,10 @@ class FleetTask:
         self.reward_v1 = scenario.reward_v1
         #: the reward's terms, in order (the info keys ``reward_<term>``)
         self.terms = TERMS if self.reward_v1 is None else R1.TERMS_V1
-        names = self.core.obs_names
-        self._bounds = {name: (float(self.core.obs_low[names.index(name)]),
-                               float(self.core.obs_high[names.index(name)]))
-                        for name in ("s_e", "y_e", "psi_e", "delta_s", "v", "v_d")}
+        columns = [self.core.obs_names.index(name) for name in R1.QUANTITIES]
+        self._reward_v1 = None if self.reward_v1 is None else R1.RewardKernel(
+            self.reward_v1, scenario.reward, scenario.dt, self.core.obs_low[columns],
+            self.core.obs_high[columns])
         #: the per-vehicle info columns every view reports (:mod:`coordpf_env.infos`)
         self.infos = InfoSchema(self.core, self.terms)
 
@@ -132,25 +132,21 @@ class FleetTask:
             phi = state.aux.get(POTENTIAL)
             if phi is None:
                 phi = self._potential(self.core.frame(state))
-            terms, phi_next = R1.step_terms(self._scaled_errors(ev.frame), phi, cmd.action,
-                                            ev.terminated, self.scenario.reward,
-                                            self.reward_v1, self.scenario.dt)
-            reward = sum(terms.values(), np.zeros_like(phi_next))
+            assert self._reward_v1 is not None
+            rows, phi_next = self._reward_v1.terms(self._quantities(ev.frame), cmd.action,
+                                                   ev.terminated, phi)
+            terms = dict(zip(R1.TERMS_V1, rows, strict=True))
+            reward = rows.sum(axis=0)
             new = FleetState(new.q, new.t, new.steps, {**new.aux, POTENTIAL: phi_next})
         return StepResult(new, ev.frame, ev.obs, reward, terms, ev.terminated,
                           self.core.truncated(new) & ~ev.terminated, cmd.clipped, cmd.action,
                           cmd.accel, cmd.yaw_rate)
 
-    def _scaled_errors(self, frame: Frame) -> dict[str, FloatArray]:
-        """Task v1's z_k of a frame: the true errors, each quantity clipped to its
-        observation bounds (a finite cost from any state), over the term's scale."""
-        def column(name: str) -> FloatArray:
-            lo, hi = self._bounds[name]
-            return np.clip(np.nan_to_num(getattr(frame.obs, name)), lo, hi)
-
-        return R1.scaled_errors(term_errors(column))
+    def _quantities(self, frame: Frame) -> tuple[FloatArray, ...]:
+        """The true quantities reward v1 reads (:data:`coordpf_env.reward_v1.QUANTITIES`)."""
+        return tuple(getattr(frame.obs, name) for name in R1.QUANTITIES)
 
     def _potential(self, frame: Frame) -> FloatArray:
         """Task v1's Phi at a frame, (W, N)."""
-        assert self.reward_v1 is not None
-        return R1.potential(self._scaled_errors(frame), self.scenario.reward, self.reward_v1)
+        assert self._reward_v1 is not None
+        return self._reward_v1.potential(self._quantities(frame))
