@@ -49,6 +49,7 @@ from agents.shaping import check_coefficient
 from coordpf_env.observation import observation_names
 from coordpf_env.reward import SCALES
 from coordpf_env.reward_v1 import KERNELS, TERMINATIONS, RewardV1, kernel, team_share
+from coordpf_env.reward_v1 import termination_charge as charge_of
 
 #: observation entry of each error term (speed: v - v_d, computed)
 TERM_ERRORS = {"cross_track": "y_e", "heading": "psi_e", "along_track": "s_e",
@@ -134,9 +135,7 @@ def team_cost(cost: np.ndarray, n_vehicles: int, team: float) -> np.ndarray:
 def termination_charge(terminal_cost: np.ndarray, dt: float, gamma: float,
                        termination: str | float) -> np.ndarray:
     """The penalty of a terminated slot from its last step's cost (see ``termination``)."""
-    from coordpf_env.reward_v1 import termination_charge as charge
-
-    return charge(terminal_cost, dt, RewardV1(gamma=gamma, termination=termination))
+    return charge_of(terminal_cost, dt, RewardV1(gamma=gamma, termination=termination))
 
 
 def task_reward(venv: Any, task: Mapping[str, Any], gamma: float) -> Any:

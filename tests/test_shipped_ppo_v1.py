@@ -34,11 +34,13 @@ def test_it_acts_at_the_v1_period() -> None:
 
 def test_it_reproduces_its_recorded_evaluation() -> None:
     """The training-time evaluation of best/ (paper, deterministic, FixedStart): the same
-    formation RMS when ``coordpf eval`` runs it (one episode, any seed)."""
+    formation RMS when ``coordpf eval`` runs it (one episode, any seed), to 1e-6 (the
+    closed loop passes through libm and the compiled kernels, whose last bits can differ
+    between machines)."""
     log = [json.loads(line) for line in (SHIPPED["ppo_v1"] / "eval_log.jsonl").open()]
     best = min(log, key=lambda e: e["formation_rms"])
     got = evaluate(load_policy("ppo_v1", "paper"), "paper", episodes=1, seed=0).mean
-    assert got["formation_rms"] == pytest.approx(best["formation_rms"], rel=1e-9)
+    assert got["formation_rms"] == pytest.approx(best["formation_rms"], rel=1e-6)
     assert got["success"] == 1.0
 
 
