@@ -25,9 +25,12 @@ here, so they accept the same names:
   lag presets; ``"residual_ppo_v1_link"``: on the lossy-link layout, ``paper_lossy`` and
   ``paper_harsh``; ``"residual_ppo_v1_auv"``: on backstepping for ``paper_auv`` in a
   0.2 m/s cross current, recurrent through its integral feature; ``"ppo_v1"``: plain
-  PPO from scratch on task v1, ``paper``, acting every 0.25 s; each folder's README
+  PPO from scratch on task v1, ``paper``, acting every 0.25 s; ``"mappo_v1"``: MAPPO
+  (TorchRL, a centralised critic in training; :mod:`agents.torchrl_train`) on the same
+  task; ``"mappo_v1_current"``: MAPPO with the integral feature (``memory.integral``,
+  recurrent) on task v1 under ``paper_current``'s cross current; each folder's README
   gives its training command and held-out numbers).
-- a run folder written by ``coordpf train ppo`` or ``coordpf train sac``, or one of
+- a run folder written by ``coordpf train ppo``, ``sac``, ``ippo`` or ``mappo``, or one of
   its states (``best/``, ``model/``, ``checkpoints/step_<n>/``): a
   :class:`TrainedPolicy`. In a run folder the best state by evaluation formation
   error (``best/``) is used when present, else the final ``model/``. States are data
@@ -54,7 +57,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from agents.residual import Residual
+from agents.residual import INTEGRATED, Residual, integrate
 from agents.run_folder import (
     BEST_DIR,
     MODEL_DIR,
@@ -68,7 +71,7 @@ from agents.run_folder import (
 )
 from coordpf_env.observation import MINIMAL_DIM, observation_names
 from coordpf_env.policy import Policy, RandomPolicy, ZeroPolicy
-from coordpf_env.reward_v1 import task_v1
+from coordpf_env.reward_v1 import as_task_v1
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.validate import check_seed, fail
 
@@ -84,6 +87,8 @@ SHIPPED: dict[str, FsPath] = {
     "residual_ppo_v1_link": PRETRAINED.parent / "residual_ppo_v1_link",
     "residual_ppo_v1_auv": PRETRAINED.parent / "residual_ppo_v1_auv",
     "ppo_v1": PRETRAINED.parent / "ppo_v1",
+    "mappo_v1": PRETRAINED.parent / "mappo_v1",
+    "mappo_v1_current": PRETRAINED.parent / "mappo_v1_current",
 }
 #: legacy file names (SB3 pickles, loaded only with trust)
 LEGACY_MODEL_FILE = "model.zip"
@@ -154,11 +159,16 @@ class TrainedPolicy:
             as :func:`coordpf_env.episode.run_episodes` passes it), appended to the
             observation the network reads, and advanced by
             :func:`agents.residual.integrate` exactly as in training.
+        memory: for a run without a reference trained with the integral feature
+            (``memory.integral``, :class:`agents.vec_env.IntegralVecEnv`): the observation
+            layout (names) and control period [s] of the scenario it acts in; the policy
+            is then recurrent in the same way (its state the rows' integrals).
     """
 
     def __init__(self, model: Any, obs_normalizer: Any = None, source: str = "",
                  num_timesteps: int | None = None, residual: Residual | None = None,
-                 layout: tuple[str, ...] | None = None, task_version: str = "v0") -> None:
+                 layout: tuple[str, ...] | None = None, task_version: str = "v0",
+                 memory: tuple[tuple[str, ...], float] | None = None) -> None:
         self.model = model
         self.task_version = task_version
         #: the observation columns the policy reads, by name (None: unknown, width only)
@@ -167,8 +177,12 @@ class TrainedPolicy:
         self.source = source
         self.num_timesteps = num_timesteps
         self.residual = residual
+        #: a run without a reference trained with the integral feature (``memory.integral``):
+        #: the observation layout its integrals read and the control period they advance by
+        self.memory = memory
         #: columns the integral feature appends to the network's input (0: none)
-        self.n_integral = 0 if residual is None else residual.spec.n_integral
+        self.n_integral = (residual.spec.n_integral if residual is not None
+                           else len(INTEGRATED) if memory is not None else 0)
         #: the raw observation width the policy reads (the network reads n_integral more)
         self.net_dim = int(model.observation_space.shape[0])
         self.obs_dim = self.net_dim - self.n_integral
@@ -180,6 +194,8 @@ class TrainedPolicy:
         steps = "unknown" if self.num_timesteps is None else f"{self.num_timesteps:,}"
         norm = "with" if self.obs_normalizer is not None else "without"
         extra = "" if self.residual is None else f", {self.residual.spec.describe()}"
+        if self.memory is not None:
+            extra += ", integral feature (recurrent)"
         if self.task_version == "v1":
             extra += ", task v1: acts at its control period"
         return (f"loaded {self.source} ({steps} training steps, {norm} observation "
@@ -231,18 +247,23 @@ class TrainedPolicy:
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """Normalised actions (n, 2) in [-1, 1] for raw observations (n, D), and the
         state (the integral feature's integrals, else the model's own state)."""
-        if self.residual is None:
-            return self.learned(observation, state, episode_start, deterministic)
-        obs = np.asarray(observation)
         if self.n_integral == 0:
+            if self.residual is None:
+                return self.learned(observation, state, episode_start, deterministic)
+            obs = np.asarray(observation)
             action, state = self.learned(obs, state, episode_start, deterministic)
             return self.residual.apply(obs, action), state
+        obs = np.asarray(observation)
         if obs.ndim != 2 or obs.shape[-1] != self.obs_dim:
             raise ValueError(f"trained policy {self.source!r} expects observations of shape "
                              f"(n, {self.obs_dim}), got {obs.shape}")
         integral = self._integral(obs.shape[0], state, episode_start)
         net_obs = np.concatenate([obs, integral.astype(obs.dtype)], axis=-1)
         action, _ = self.learned(net_obs, None, None, deterministic)
+        if self.residual is None:  # the integral feature of memory.integral
+            assert self.memory is not None
+            names, dt = self.memory
+            return action, integrate(integral, obs, names, dt)
         return (self.residual.apply(obs, action, integral),
                 self.residual.integrate(integral, obs))
 
@@ -337,9 +358,20 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
                                      f"({spec.describe()}): it acts only with its reference, "
                                      "which needs the scenario (load_policy(spec, scenario))")
             residual = Residual(spec, get_scenario(scenario))
+        version = trained_task_version(record)
+        memory = None
+        if (state.meta.get("memory") or {}).get("integral"):
+            if scenario is None:
+                raise RunFolderError(f"{str(state_dir)!r} integrates its errors at the "
+                                     "scenario's control period: loading it needs the "
+                                     "scenario (load_policy(spec, scenario))")
+            sc = get_scenario(scenario)
+            sc = as_task_v1(sc) if version == "v1" else sc
+            width = len(state.meta["observation_space"]["low"]) - len(INTEGRATED)
+            memory = (observation_names(sc, minimal=width == MINIMAL_DIM), sc.dt)
         return TrainedPolicy(state.build_policy(), state.normalizer, str(state_dir),
                              state.num_timesteps, residual, state_layout(state.meta, record),
-                             trained_task_version(record))
+                             version, memory)
     if is_legacy(p):
         if not trust:
             raise RunFolderError(f"{str(p)!r} is a legacy SB3 run folder/model (pickles): "
@@ -380,9 +412,7 @@ def acting_scenario(policy: Any, scenario: Scenario) -> Scenario:
     (``task_version`` "v1") acts at v1's control period, so a v0 scenario is posed as
     task v1 (:func:`coordpf_env.reward_v1.task_v1`: the same starts and cases, the
     agent acting every 0.25 s); any other policy gets ``scenario`` as it is."""
-    if getattr(policy, "task_version", "v0") == "v1" and scenario.reward_v1 is None:
-        return task_v1(scenario)
-    return scenario
+    return as_task_v1(scenario) if getattr(policy, "task_version", "v0") == "v1" else scenario
 
 
 def check_layout(policy: Any, spec: str, scenario: Scenario) -> None:

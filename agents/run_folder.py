@@ -215,7 +215,8 @@ def save_state(target: FsPath, policy: Any, normalizer: NormalizerStats | None,
                num_timesteps: int, policy_kwargs: Mapping[str, Any], *,
                optimizer: Any = None, extra: Mapping[str, Any] | None = None,
                algorithm: str = "ppo", residual: Mapping[str, Any] | None = None,
-               observation_names: Sequence[str] | None = None) -> FsPath:
+               observation_names: Sequence[str] | None = None,
+               memory: Mapping[str, Any] | None = None) -> FsPath:
     """Write a state directory atomically (see the module docstring); returns ``target``.
 
     Args:
@@ -232,6 +233,9 @@ def save_state(target: FsPath, policy: Any, normalizer: NormalizerStats | None,
         residual: the residual spec (:class:`agents.residual.ResidualSpec` as JSON), or None.
         observation_names: the columns of the observation layout the policy reads
             (:func:`coordpf_env.observation.observation_names`), or None (unknown).
+        memory: the run's ``memory`` config (``{"integral": true}``: the network reads the
+            integral feature after the observation, :class:`agents.vec_env.IntegralVecEnv`);
+            stored only when on.
     """
     import torch
 
@@ -259,6 +263,8 @@ def save_state(target: FsPath, policy: Any, normalizer: NormalizerStats | None,
            "files": {f: _sha256(tmp / f) for f in files}, **(extra or {})}
     if observation_names is not None:
         doc["observation_names"] = list(observation_names)
+    if memory is not None and memory.get("integral"):
+        doc["memory"] = dict(memory)
     doc[SELF_DIGEST] = state_digest(doc)
     (tmp / STATE_FILE).write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
     old = target.with_name(f".{target.name}.old-{os.getpid()}")
@@ -542,7 +548,8 @@ def policy_kwargs_of(model: Any) -> dict[str, Any]:
 def save_model_state(target: FsPath, model: Any, normalizer: Any, *, optimizer: bool,
                      extra: Mapping[str, Any] | None = None,
                      residual: Mapping[str, Any] | None = None,
-                     observation_names: Sequence[str] | None = None) -> FsPath:
+                     observation_names: Sequence[str] | None = None,
+                     memory: Mapping[str, Any] | None = None) -> FsPath:
     """:func:`save_state` of a live SB3 PPO or SAC model and its VecNormalize (or None).
 
     ``optimizer``: a training state (the algorithm's optimiser state and training
@@ -558,4 +565,4 @@ def save_model_state(target: FsPath, model: Any, normalizer: Any, *, optimizer: 
                       policy_kwargs_of(model),
                       optimizer=algo.optimizer_state(model) if optimizer else None,
                       extra=fields, algorithm=algo.name, residual=residual,
-                      observation_names=observation_names)
+                      observation_names=observation_names, memory=memory)

@@ -105,6 +105,7 @@ from coordpf_env.scenario import (
     scenario_dict,
 )
 from coordpf_env.validate import WORLDS_MAX
+from coordpf_env.view import VERSIONS
 
 CONFIG_DIR = FsPath(__file__).with_name("configs")
 #: presets with a config overlay of their own (``configs/<preset>.json``); the others
@@ -118,8 +119,8 @@ OPEN_SECTIONS = ("ppo", "ppo.policy_kwargs", "sac", "sac.policy_kwargs", "task")
 ALGO_CONFIG_DIR = CONFIG_DIR / "algo"
 #: task v1's overlays (``task_version`` "v1"): ``default.json``, then ``<preset>.json``
 V1_CONFIG_DIR = CONFIG_DIR / "v1"
-#: the task versions a config may name (the env ids' ``-v0`` / ``-v1``)
-TASK_VERSIONS = ("v0", "v1")
+#: the task versions a config may name (the env ids' ``-v0`` / ``-v1``; the views' own)
+TASK_VERSIONS = VERSIONS
 
 
 # --------------------------------------------------------------------------- config
@@ -311,6 +312,7 @@ def check_config(cfg: Mapping[str, Any]) -> None:
     if spec is not None and cfg["minimal_obs"]:
         raise ValueError("config residual needs the full observation (the reference reads "
                          "v, kappa, v_d, ...); minimal_obs must be false")
+    check_memory_config(cfg.get("memory"), spec is not None)
     shaping = check_shaping(cfg["shaping"])
     for key in ("precision", "quadratic"):
         if shaping[key] > 0 and cfg["minimal_obs"]:
@@ -338,6 +340,25 @@ def check_config(cfg: Mapping[str, Any]) -> None:
         raise ValueError("config task needs the full observation (it reads v, v_d); "
                          "minimal_obs must be false")
     check_memory(cfg, scenarios)
+
+
+def check_memory_config(memory: Any, residual: bool) -> None:
+    """``memory``: null or ``{"integral": bool}`` (the integral feature for a learner without
+    a reference; a residual run has its own, ``residual.integral``)."""
+    if memory is None:
+        return
+    if not isinstance(memory, Mapping) or set(memory) - {"integral"} \
+            or not isinstance(memory.get("integral", False), bool):
+        raise ValueError(f"config memory must be null or {{\"integral\": true|false}}, got "
+                         f"{memory!r}")
+    if memory.get("integral") and residual:
+        raise ValueError("config memory.integral is for learners without a reference; a "
+                         "residual run takes residual.integral instead")
+
+
+def memory_integral(cfg: Mapping[str, Any]) -> bool:
+    """Whether a config trains with the integral feature (``memory.integral``)."""
+    return bool((cfg.get("memory") or {}).get("integral", False))
 
 
 def check_discounts(cfg: Mapping[str, Any], scenarios: Sequence[Scenario]) -> None:
@@ -584,12 +605,42 @@ def check_algorithm_kwargs(cfg: Mapping[str, Any]) -> None:
 _unknown_keys = unknown_keys
 
 
+def evaluate_for_selection(cfg: Mapping[str, Any], model: Any, norm: Any,
+                           residuals: Sequence[Any] | None = None
+                           ) -> tuple[dict[str, float], float]:
+    """The periodic evaluation of training: the S7 metrics of ``model`` (an SB3 model or
+    policy, observations normalised by ``norm``) on ``eval.episodes`` seeded episodes of
+    each evaluation scenario, averaged (fleet-level metrics), and the selection score."""
+    from agents.evaluate import evaluate
+    from agents.policies import TrainedPolicy
+
+    scenarios = eval_scenarios(cfg)
+    residuals = residuals if residuals is not None else [None] * len(scenarios)
+    memory = memory_integral(cfg)
+    runs = [evaluate(TrainedPolicy(model, norm, "training", residual=res,
+                                   memory=(observation_names(sc, cfg["minimal_obs"]), sc.dt)
+                                   if memory else None),
+                     sc, cfg["eval"]["episodes"], cfg["eval"]["seed"], cfg["minimal_obs"])
+            for sc, res in zip(scenarios, residuals, strict=True)]
+    episodes = [m for r in runs for m in r.episodes]
+    keys = [k for k in episodes[0] if "/" not in k]  # fleet-level metrics
+    mean = {k: float(np.mean([e[k] for e in episodes])) for k in keys}
+    return mean, selection_score(mean, cfg["eval"]["select_by"])
+
+
+def record_evaluation(run: FsPath, timesteps: int, best: float, mean: Mapping[str, float]) -> None:
+    """Append one evaluation's mean metrics to the run's :data:`EVAL_LOG`."""
+    with open(run / EVAL_LOG, "a") as fh:
+        kept = best if np.isfinite(best) else None
+        fh.write(json.dumps({"timesteps": timesteps, "best": kept,
+                             **{k: (v if np.isfinite(v) else None)
+                                for k, v in mean.items()}}) + "\n")
+
+
 def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
                         at_start: bool) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from agents.evaluate import evaluate
-    from agents.policies import TrainedPolicy
     from agents.residual import Residual
 
     spec = ResidualSpec.from_json(cfg["residual"])
@@ -615,30 +666,21 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
 
         def evaluate_now(self) -> float:
             norm = self.model.get_vec_normalize_env()
-            runs = [evaluate(TrainedPolicy(self.model, norm, "training", residual=res), sc,
-                             cfg["eval"]["episodes"], cfg["eval"]["seed"], cfg["minimal_obs"])
-                    for sc, res in zip(self.scenarios, self.residuals, strict=True)]
-            episodes = [m for r in runs for m in r.episodes]
-            keys = [k for k in episodes[0] if "/" not in k]  # fleet-level metrics
-            mean = {k: float(np.mean([e[k] for e in episodes])) for k in keys}
+            mean, score = evaluate_for_selection(cfg, self.model, norm, self.residuals)
             for k, v in mean.items():
                 if np.isfinite(v):
                     self.logger.record(f"eval/{k}", v)
-            score = selection_score(mean, select_by)
             if score < self.best:
                 self.best = score
                 save_model_state(run / BEST_DIR, self.model, norm, optimizer=False,
                                  residual=cfg["residual"], observation_names=layout_of(cfg),
+                                 memory=cfg.get("memory"),
                                  extra={"eval_formation_rms": mean["formation_rms"],
                                         "eval_score": score, "selected_by": select_by})
             if np.isfinite(self.best):
                 self.logger.record("eval/best_score", self.best)
             self.logger.dump(self.num_timesteps)
-            with open(run / EVAL_LOG, "a") as fh:
-                best = self.best if np.isfinite(self.best) else None
-                fh.write(json.dumps({"timesteps": self.num_timesteps, "best": best,
-                                     **{k: (v if np.isfinite(v) else None)
-                                        for k, v in mean.items()}}) + "\n")
+            record_evaluation(run, self.num_timesteps, self.best, mean)
             return score
 
         def _on_step(self) -> bool:
@@ -655,7 +697,8 @@ def _make_eval_callback(cfg: Mapping[str, Any], run: FsPath, best: float,
 
 
 def _make_checkpoint_callback(run: FsPath, freq: int, residual: Mapping[str, Any] | None,
-                              names: Sequence[str]) -> Any:
+                              names: Sequence[str],
+                              memory: Mapping[str, Any] | None = None) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Checkpoints(BaseCallback):
@@ -675,7 +718,8 @@ def _make_checkpoint_callback(run: FsPath, freq: int, residual: Mapping[str, Any
             if n >= self.next_at:
                 save_model_state(run / CHECKPOINT_DIR / f"step_{n}", self.model,
                                  self.model.get_vec_normalize_env(), optimizer=True,
-                                 residual=residual, observation_names=names)
+                                 residual=residual, observation_names=names,
+                                 memory=memory)
                 while self.next_at <= n:
                     self.next_at += freq
 
@@ -764,19 +808,22 @@ def _read_record(run: FsPath) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- training
 def build_env(cfg: Mapping[str, Any]) -> Any:
-    """The training env stack: native vec env, residual wrapper (when configured),
+    """The training env stack: native vec env, residual wrapper or integral feature
+    (``memory.integral``) when configured,
     VecMonitor (episode stats of the env's own reward), precision and quadratic shaping
     (:mod:`agents.shaping`, when ``shaping.precision`` or ``shaping.quadratic`` > 0),
     task v1's reward (:mod:`agents.task_proto`, when ``task`` is set), termination penalty,
     VecNormalize."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from agents.vec_env import ResidualVecEnv
+    from agents.vec_env import IntegralVecEnv, ResidualVecEnv
 
     venv = make_vec_env(cfg)
     spec = ResidualSpec.from_json(cfg["residual"])
     if spec is not None:
         venv = ResidualVecEnv(venv, spec)
+    elif memory_integral(cfg):
+        venv = IntegralVecEnv(venv)
     venv = VecMonitor(venv)
     shaping = check_shaping(cfg["shaping"])
     if shaping["precision"] > 0 or shaping["quadratic"] > 0:
@@ -861,6 +908,9 @@ def train(config: Mapping[str, Any], resume: bool = False,
         if overwrite:
             raise UsageError("--resume and --overwrite exclude each other")
         record = _read_record(run)
+        if record.get("trainer") == "torchrl":
+            raise UsageError(f"{str(run)!r} is a {record.get('learner')} run of coordpf train "
+                             f"{record.get('learner')} (TorchRL), which cannot be resumed")
         saved_cfg = record["config"]
         saved_algo = saved_cfg.get("algorithm", "ppo")
         if saved_algo != cfg["algorithm"]:
@@ -928,12 +978,14 @@ def train(config: Mapping[str, Any], resume: bool = False,
                                      cfg["eval"]["at_start"] and not resume)]
     if cfg["checkpoint_freq"] > 0:
         callbacks.append(_make_checkpoint_callback(run, cfg["checkpoint_freq"],
-                                                   cfg["residual"], layout_of(cfg)))
+                                                   cfg["residual"], layout_of(cfg),
+                                                   cfg.get("memory")))
     remaining = cfg["timesteps"] - start
     if remaining > 0:
         model.learn(remaining, callback=CallbackList(callbacks), progress_bar=cfg["progress_bar"],
                     reset_num_timesteps=state is None, tb_log_name=algo.name.upper())
     save_model_state(run / MODEL_DIR, model, env, optimizer=True, residual=cfg["residual"],
+                     memory=cfg.get("memory"),
                      observation_names=layout_of(cfg))
     env.close()
     return run
@@ -1029,9 +1081,20 @@ def main_rllib(argv: Sequence[str]) -> int:
     return int(rllib_main(list(argv)) or 0)
 
 
+def main_torchrl(learner: str) -> Callable[[Sequence[str]], int]:
+    """``coordpf train mappo|ippo ...``: TorchRL multi-agent PPO (:mod:`agents.torchrl_train`)."""
+    def entry(argv: Sequence[str]) -> int:
+        from agents.torchrl_train import main as torchrl_main
+
+        return int(torchrl_main(learner, list(argv)) or 0)
+
+    return entry
+
+
 #: ``coordpf train ALGO ...``: algorithm name -> its entry point (argv after the name)
-ALGORITHMS: dict[str, Callable[[Sequence[str]], int]] = {"ppo": main_ppo, "sac": main_sac,
-                                                         "rllib": main_rllib}
+ALGORITHMS: dict[str, Callable[[Sequence[str]], int]] = {
+    "ppo": main_ppo, "sac": main_sac, "rllib": main_rllib,
+    "mappo": main_torchrl("mappo"), "ippo": main_torchrl("ippo")}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -51,8 +51,9 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from agents.residual import Residual, ResidualSpec, integral_bounds
+from agents.residual import INTEGRATED, Residual, ResidualSpec, integral_bounds, integrate
 from coordpf_env.actions import ACTION_DIM, check_action, check_finite_rows
+from coordpf_env.observation import observation_names
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import FleetTask
 from coordpf_env.validate import (
@@ -349,6 +350,74 @@ class CoordPFVecEnv(VecEnv):
         return out
 
 
+def with_integral(obs: np.ndarray, integral: np.ndarray) -> np.ndarray:
+    """The network's input: the observation rows with their integrals appended."""
+    return np.concatenate([obs, integral.astype(obs.dtype)], axis=-1)
+
+
+def end_episodes(infos: list[dict[str, Any]], done: np.ndarray, integral: np.ndarray) -> None:
+    """After a step: each finished slot's terminal observation gains the ended episode's
+    last integrals, then its integrals restart at zero (in place)."""
+    for k in np.flatnonzero(done):
+        info = infos[k]
+        if "terminal_observation" in info:
+            info["terminal_observation"] = with_integral(
+                np.asarray(info["terminal_observation"]), integral[k])
+    integral[np.asarray(done, dtype=bool)] = 0.0
+
+
+def integral_space(space: spaces.Box) -> spaces.Box:
+    """An observation box widened by the integral feature's bounds."""
+    bound = integral_bounds().astype(np.float32)
+    return spaces.Box(np.concatenate([space.low, -bound]), np.concatenate([space.high, bound]),
+                      dtype=np.float32)
+
+
+class IntegralVecEnv(VecEnvWrapper):
+    """The integral feature for a learner without a reference (config ``memory.integral``):
+    each slot's observation gains the integrals of its along-track, cross-track and
+    coordination errors (:func:`agents.residual.integrate`: the residual feature's update,
+    band and clip), advanced over each control period the action is held, zeroed at each
+    episode start. The trained policy carries them as its recurrent state
+    (:class:`agents.policies.TrainedPolicy`), so it acts with the same memory in
+    evaluation.
+
+    Args:
+        venv: the native vec env (each curriculum block integrates at its own period).
+    """
+
+    def __init__(self, venv: Any) -> None:
+        if not isinstance(venv, CoordPFVecEnv):
+            raise ValueError(f"IntegralVecEnv wraps a CoordPFVecEnv directly (it reads raw "
+                             f"observations), got {type(venv).__name__}")
+        space = venv.observation_space
+        assert isinstance(space, spaces.Box)
+        super().__init__(venv, observation_space=integral_space(space))
+        self.blocks = [(b.offset, b.stop, observation_names(b.scenario, venv.minimal_obs),
+                        b.scenario.dt) for b in venv.blocks]
+        self.integral = np.zeros((self.num_envs, len(INTEGRATED)))
+        self._obs: np.ndarray | None = None
+
+    def reset(self) -> VecEnvObs:
+        self._obs = np.asarray(self.venv.reset())
+        self.integral = np.zeros_like(self.integral)
+        return with_integral(self._obs, self.integral)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self._obs is None:
+            raise RuntimeError("call reset() before stepping the integral vec env")
+        for start, stop, names, dt in self.blocks:  # over the period the action is held
+            self.integral[start:stop] = integrate(self.integral[start:stop],
+                                                  self._obs[start:stop], names, dt)
+        self.venv.step_async(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rew, done, infos = self.venv.step_wait()
+        self._obs = np.asarray(obs)
+        end_episodes(infos, done, self.integral)
+        return with_integral(self._obs, self.integral), rew, done, infos
+
+
 class ResidualVecEnv(VecEnvWrapper):
     """Residual training (:mod:`agents.residual`) on a :class:`CoordPFVecEnv`: it takes the
     learned actions and steps the env with ``compose(reference(obs), learned, scale)``.
@@ -369,9 +438,7 @@ class ResidualVecEnv(VecEnvWrapper):
         space = venv.observation_space
         if spec.integral:  # the integrals appended after the raw observation
             assert isinstance(space, spaces.Box)
-            bound = integral_bounds().astype(np.float32)
-            space = spaces.Box(np.concatenate([space.low, -bound]),
-                               np.concatenate([space.high, bound]), dtype=np.float32)
+            space = integral_space(space)
         super().__init__(venv, observation_space=space)
         self.residual_spec = spec  # not 'spec': VecMonitor reads venv.spec (gym's EnvSpec)
         self.residuals = [(b.offset, b.stop, Residual(spec, b.scenario)) for b in venv.blocks]
@@ -380,9 +447,7 @@ class ResidualVecEnv(VecEnvWrapper):
         self.integral = np.zeros((self.num_envs, spec.n_integral))
 
     def _with_integral(self, obs: np.ndarray, integral: np.ndarray) -> np.ndarray:
-        if not self.residual_spec.integral:
-            return obs
-        return np.concatenate([obs, integral.astype(obs.dtype)], axis=-1)
+        return with_integral(obs, integral) if self.residual_spec.integral else obs
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()
@@ -411,10 +476,5 @@ class ResidualVecEnv(VecEnvWrapper):
         obs, rew, done, infos = self.venv.step_wait()
         self._obs = np.asarray(obs)  # a finished world's slots: the new episode's first obs
         if self.residual_spec.integral:
-            for k in np.flatnonzero(done):
-                info = infos[k]
-                if "terminal_observation" in info:  # the ended episode's last integrals
-                    info["terminal_observation"] = self._with_integral(
-                        np.asarray(info["terminal_observation"]), self.integral[k])
-            self.integral[np.asarray(done, dtype=bool)] = 0.0  # a new episode starts
+            end_episodes(infos, done, self.integral)
         return self._with_integral(self._obs, self.integral), rew, done, infos

@@ -195,12 +195,14 @@ def summarise(rungs: Sequence[Rung], scores: dict[tuple[str, str], np.ndarray],
                 row["ratio_to_law"] = row["formation_rms"][0] / stats.iqm(law[0])
                 row["poi_law"] = [float(v) for v in stats.probability_of_improvement(
                     arr[0], law[0], n_boot=n_boot)]
+                opponents = [k for k in sorted(scores) if k[1] == sname and k[0] in base_labels]
                 row["versus"] = {
-                    label_b: {"ratio": row["formation_rms"][0] / stats.iqm(scores[k][0]),
-                              "poi": [float(v) for v in stats.probability_of_improvement(
-                                  arr[0], scores[k][0], n_boot=n_boot)]}
-                    for k in sorted(scores) if k[1] == sname
-                    for label_b in [k[0]] if label_b.endswith(f"@{rung.dt:g}")}
+                    k[0]: {"ratio": row["formation_rms"][0] / stats.iqm(scores[k][0]),
+                           "poi": [float(v) for v in stats.probability_of_improvement(
+                               arr[0], scores[k][0], n_boot=n_boot)]}
+                    for k in opponents}
+                # the strongest opponent: the lowest formation-RMS IQM at any period
+                row["strongest"] = min(opponents, key=lambda k: stats.iqm(scores[k][0]))[0]
                 row["per_seed"] = [{"run": run, "wall_s": wall_seconds(run),
                                     "formation_rms_iqm": stats.iqm(arr[0, k]),
                                     "formation_rms_last_half_iqm": stats.iqm(arr[1, k]),
@@ -234,13 +236,15 @@ def markdown(rows: Sequence[dict[str, Any]], cases: int) -> str:
                      f"{_ci(r['success'])} | {ratio} | {poi} | {wall} |")
     versus = [r for r in rows if r.get("versus")]
     if versus:
-        lines += ["", "Each rung against every opponent at its control period: ratio of "
-                  "formation-RMS IQMs, P(rung better) per seed and case [95% CI].", "",
+        lines += ["", "Each rung (at its control period) against every opponent at every "
+                  "period: ratio of formation-RMS IQMs, P(rung better) per seed and case [95% "
+                  "CI]; the strongest opponent (lowest formation-RMS IQM) is in bold.", "",
                   "| rung | scenario | opponent | rung / opponent | P(rung better) |",
                   "|---|---|---|---:|---|"]
         for r in versus:
             for label, v in r["versus"].items():
-                lines.append(f"| {r['rung']} | {r['scenario']} | {label} | "
+                shown = f"**{label}**" if label == r.get("strongest") else label
+                lines.append(f"| {r['rung']} | {r['scenario']} | {shown} | "
                              f"{v['ratio']:.3f} | {_ci(v['poi'])} |")
     return "\n".join(lines) + "\n"
 

@@ -19,7 +19,8 @@ from typing import Any, NoReturn
 
 #: which ``pip install`` brings a module (tensorboard, tqdm and rich come with [rl])
 INSTALL = {"torch": "rl", "stable_baselines3": "rl", "tensorboard": "rl", "tqdm": "rl",
-           "rich": "rl", "matplotlib": "plot", "ray": "ray", "casadi": "mpc", "optuna": "tune"}
+           "rich": "rl", "matplotlib": "plot", "ray": "ray", "casadi": "mpc", "optuna": "tune",
+           "torchrl": "marl", "tensordict": "marl"}
 
 
 class UsageError(ValueError):

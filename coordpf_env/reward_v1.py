@@ -117,6 +117,12 @@ def task_v1(scenario: Scenario, reward: RewardV1 | None = None) -> Scenario:
                                reward_v1=reward if reward is not None else RewardV1())
 
 
+def as_task_v1(scenario: Scenario) -> Scenario:
+    """``scenario`` posed as task v1 (:func:`task_v1`), unless it is already (it carries a
+    ``reward_v1``: kept as it is)."""
+    return scenario if scenario.reward_v1 is not None else task_v1(scenario)
+
+
 @equation
 def rho(z: FloatArray, kernel_id: int) -> FloatArray:
     """rho(z) of kernel number ``kernel_id`` (its index in :data:`KERNELS`)."""

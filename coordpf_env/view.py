@@ -22,7 +22,7 @@ import numpy as np
 
 from coordpf_env.arraytypes import Float32Array
 from coordpf_env.core import Evaluation, FleetState, Frame
-from coordpf_env.reward_v1 import task_v1
+from coordpf_env.reward_v1 import as_task_v1
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import FleetTask, StepResult
 from coordpf_env.validate import HORIZON_MAX, STEPS_MAX, Flag, Integer, check, check_seed, fail
@@ -59,8 +59,7 @@ def resolve_scenario(scenario: str | Scenario, max_cycles: int | None,
         raise fail("version", version, f"one of {list(VERSIONS)} (the task version of the "
                                        f"ids -v0 and -v1)")
     if version == "v1":
-        base = get_scenario(scenario)
-        scenario = base if base.reward_v1 is not None else task_v1(base)
+        scenario = as_task_v1(get_scenario(scenario))
     if max_cycles is not None:
         max_cycles = check(name, max_cycles, Integer(1, STEPS_MAX))
         if "horizon" in overrides:

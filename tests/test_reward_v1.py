@@ -14,7 +14,7 @@ import pytest
 import baselines  # noqa: F401  (registers SingleVehicle-v0/-v1)
 from baselines import lyapunov_policy
 from coordpf_env import parallel_env, rollout
-from coordpf_env.reward_v1 import CONTROL_PERIOD, TERMS_V1, RewardV1, task_v1
+from coordpf_env.reward_v1 import CONTROL_PERIOD, TERMS_V1, RewardV1, as_task_v1, task_v1
 from coordpf_env.scenario import config_hash, get_scenario
 from coordpf_env.task import POTENTIAL, FleetTask
 
@@ -206,3 +206,13 @@ def test_far_states_cost_their_clipped_errors() -> None:
             + 0.99 * _phi(task, res.frame, 5.0) - _phi(task, frame, 5.0))
     assert np.isfinite(res.reward).all()
     np.testing.assert_allclose(res.reward, want, rtol=1e-12)
+
+
+def test_as_task_v1_poses_once() -> None:
+    """A v0 scenario is posed as task v1; one already posed (its own reward_v1, e.g. a
+    custom precision) is kept as it is, not re-posed with the defaults."""
+    paper = get_scenario("paper")
+    assert as_task_v1(paper) == task_v1(paper)
+    custom = task_v1(paper, RewardV1(precision=0.5))
+    assert as_task_v1(custom) is custom
+    assert as_task_v1(custom).reward_v1 == RewardV1(precision=0.5)

@@ -62,7 +62,7 @@ def test_held_out_cases_are_the_suite_cases_at_any_period() -> None:
     assert at_period(base, base.dt, base.substeps) is base
 
 
-def test_summarise_ratio_uses_the_law_at_the_rungs_period(tmp_path: Path) -> None:
+def test_summarise_ratio_to_the_law_at_the_rungs_period_versus_all(tmp_path: Path) -> None:
     rng = np.random.default_rng(0)
     runs = tuple(str(_fake_run(tmp_path / f"r{k}", 0.25, 5, wall=60.0 * (k + 1)))
                  for k in range(3))
@@ -82,14 +82,20 @@ def test_summarise_ratio_uses_the_law_at_the_rungs_period(tmp_path: Path) -> Non
     assert [s["success"] for s in row["per_seed"]] == list(arr[2].mean(axis=1))
     assert {r["rung"] for r in rows} == {"R", "ilos@0.05", "ilos@0.25", "lyapunov@0.05",
                                          "lyapunov@0.25"}
-    # against every opponent at the rung's period only; P by hand (one opponent row)
-    assert sorted(row["versus"]) == ["ilos@0.25", "lyapunov@0.25"]
-    ilos = scores[("ilos@0.25", "paper")][0]
-    assert row["versus"]["ilos@0.25"]["ratio"] == pytest.approx(stats.iqm(arr[0])
+    # against every opponent at every period; P by hand (one opponent row)
+    assert sorted(row["versus"]) == ["ilos@0.05", "ilos@0.25", "lyapunov@0.05",
+                                     "lyapunov@0.25"]
+    ilos = scores[("ilos@0.05", "paper")][0]
+    assert row["versus"]["ilos@0.05"]["ratio"] == pytest.approx(stats.iqm(arr[0])
                                                                 / stats.iqm(ilos))
-    assert row["versus"]["ilos@0.25"]["poi"][0] == pytest.approx(
+    assert row["versus"]["ilos@0.05"]["poi"][0] == pytest.approx(
         np.mean(arr[0] < ilos[0][None, :]))
-    assert "| R | paper | ilos@0.25 |" in markdown(rows, 8)
+    # the strongest opponent is the one of lowest formation-RMS IQM, whatever its period
+    iqms = {lab: stats.iqm(scores[(lab, "paper")][0]) for lab in row["versus"]}
+    assert row["strongest"] == min(iqms, key=iqms.__getitem__)
+    table = markdown(rows, 8)
+    assert f"| R | paper | **{row['strongest']}** |" in table
+    assert "| R | paper | ilos@0.05 |" in table or row["strongest"] == "ilos@0.05"
 
 
 def test_wall_seconds_without_wall_json(tmp_path: Path) -> None:
