@@ -155,19 +155,31 @@ def central_critic(obs_dim: int, n_agents: int, hidden: Sequence[int]) -> Any:
     return nn.Sequential(*layers)
 
 
-def critic_inputs(obs: np.ndarray, n_agents: int) -> np.ndarray:
-    """MAPPO's agent-specific global state for rows (..., W*N, D) of W worlds in agent
-    order: (..., W*N, D*(N+1)+N) = [own row, the world's N rows, one-hot vehicle]."""
+def critic_inputs(obs: np.ndarray, n_agents: int, n_max: int | None = None) -> np.ndarray:
+    """MAPPO's agent-specific global state for rows (..., W*N, D) of W worlds of N =
+    ``n_agents`` vehicles in agent order: (..., W*N, D*(M+1)+M) = [own row, the world's N
+    rows, zeros for M - N absent vehicles, one-hot vehicle index of width M], M = ``n_max``
+    (default N; a curriculum of fleet sizes pads every block to its largest)."""
+    m = n_agents if n_max is None else n_max
     lead = obs.shape[:-2]
     rows, dim = obs.shape[-2:]
     worlds = rows // n_agents
     per = obs.reshape(*lead, worlds, n_agents, dim)
-    joint = np.broadcast_to(per.reshape(*lead, worlds, 1, n_agents * dim),
-                            (*lead, worlds, n_agents, n_agents * dim))
-    onehot = np.broadcast_to(np.eye(n_agents, dtype=obs.dtype),
-                             (*lead, worlds, n_agents, n_agents))
+    fleet = np.zeros((*lead, worlds, 1, m * dim), dtype=obs.dtype)
+    fleet[..., : n_agents * dim] = per.reshape(*lead, worlds, 1, n_agents * dim)
+    joint = np.broadcast_to(fleet, (*lead, worlds, n_agents, m * dim))
+    onehot = np.broadcast_to(np.eye(n_agents, m, dtype=obs.dtype),
+                             (*lead, worlds, n_agents, m))
     out = np.concatenate([per, joint, onehot], axis=-1)
-    return out.reshape(*lead, rows, dim * (n_agents + 1) + n_agents)
+    return out.reshape(*lead, rows, dim * (m + 1) + m)
+
+
+def global_states(obs: np.ndarray, blocks: Sequence[tuple[int, int, int]]) -> np.ndarray:
+    """:func:`critic_inputs` of slot rows (..., slots, D) laid out in curriculum blocks
+    ``(start, stop, N)``, each padded to the largest N."""
+    n_max = max(n for _, _, n in blocks)
+    parts = [critic_inputs(obs[..., start:stop, :], n, n_max) for start, stop, n in blocks]
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-2)
 
 
 # --------------------------------------------------------------------------- training
@@ -198,7 +210,7 @@ def advantages(values: np.ndarray, next_values: np.ndarray, rewards: np.ndarray,
 def check_marl_config(cfg: Mapping[str, Any], learner: str) -> None:
     """Refuse what these learners do not train (UsageError/ValueError naming it); the
     rest is :func:`agents.train.check_config`'s."""
-    from agents.train import check_config, scenario_from_entry, training_entries
+    from agents.train import check_config
 
     if learner not in LEARNERS:
         raise UsageError(f"learner must be one of {sorted(LEARNERS)}, got {learner!r}")
@@ -209,10 +221,6 @@ def check_marl_config(cfg: Mapping[str, Any], learner: str) -> None:
     if cfg["residual"] is not None or cfg["task"] is not None:
         raise UsageError(f"coordpf train {learner} learns from scratch on the env's own "
                          "reward: residual and task are not supported")
-    fleets = sorted({scenario_from_entry(e).n_vehicles for e in training_entries(cfg)})
-    if len(fleets) > 1:  # the critic's global state has one fleet size
-        raise UsageError(f"coordpf train {learner}: every training scenario must have the same "
-                         f"number of vehicles, got fleets of {fleets}")
     if cfg["out"] is None:
         raise ValueError("config out (the run directory) must be set, e.g. runs/mappo")
 
@@ -318,7 +326,8 @@ def train_marl(config: Mapping[str, Any], learner: str, overwrite: bool = False,
     base = env
     while not isinstance(base, CoordPFVecEnv):  # under VecNormalize, VecMonitor, memory
         base = base.venv
-    n_agents = base.blocks[0].n_vehicles
+    blocks = [(b.offset, b.stop, b.n_vehicles) for b in base.blocks]
+    n_agents = max(n for _, _, n in blocks)  # the critic's width (fleets padded to it)
     slots = env.num_envs
     policy, actor, critic = build_networks(cfg, learner, env.observation_space, n_agents)
     central = LEARNERS[learner] == "centralised"
@@ -357,7 +366,7 @@ def train_marl(config: Mapping[str, Any], learner: str, overwrite: bool = False,
 
     def values_of(obs: np.ndarray) -> np.ndarray:
         """The critic's values of rows (..., slots, D) (no gradient)."""
-        x = critic_inputs(obs, n_agents) if central else obs
+        x = global_states(obs, blocks) if central else obs
         with torch.no_grad():
             return critic.module(torch.as_tensor(x, dtype=torch.float32)).squeeze(-1).numpy()
 
@@ -403,7 +412,7 @@ def train_marl(config: Mapping[str, Any], learner: str, overwrite: bool = False,
                 "value_target": torch.as_tensor(target.reshape(batch, 1))}
         if central:
             data["critic_obs"] = torch.as_tensor(
-                critic_inputs(ro.obs[:-1], n_agents).reshape(batch, -1))
+                global_states(ro.obs[:-1], blocks).reshape(batch, -1))
         rollout = TensorDict(data, [batch])
         for _epoch in range(ppo["n_epochs"]):
             order = torch.randperm(batch)
@@ -457,7 +466,10 @@ def build_parser(learner: str) -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="JSON file overlaid on the preset's config")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config entry, e.g. ppo.learning_rate=1e-4 (repeatable)")
-    p.add_argument("--n-worlds", type=int, default=None, help="worlds (default the config's)")
+    p.add_argument("--curriculum", default=None,
+                   help="comma-separated presets trained together, e.g. line,circle,sine,fleet5")
+    p.add_argument("--n-worlds", type=int, default=None,
+                   help="worlds per scenario (default the config's)")
     p.add_argument("--torch-threads", type=int, default=None, help="torch threads (default 1)")
     p.add_argument("--task-version", default=None, choices=VERSIONS,
                    help="the task: v0 or v1 (0.25 s control period, reward v1, the v1 "
@@ -471,12 +483,13 @@ def main(learner: str, argv: Sequence[str]) -> int:
     from agents.train import load_config
 
     args = build_parser(learner).parse_args(list(argv))
+    curriculum = None if args.curriculum is None else [c for c in args.curriculum.split(",") if c]
 
     def body() -> int:
         cfg = load_config(args.scenario, args.config, args.set, algorithm="ppo",
                           timesteps=args.timesteps, seed=args.seed, out=args.out,
-                          n_worlds=args.n_worlds, torch_threads=args.torch_threads,
-                          task_version=args.task_version)
+                          curriculum=curriculum, n_worlds=args.n_worlds,
+                          torch_threads=args.torch_threads, task_version=args.task_version)
         check_marl_config(cfg, learner)  # before the imports: a bad config says so first
         require(["torch", "stable_baselines3", "torchrl", "tensordict"], f"training {learner}")
         run = train_marl(cfg, learner, overwrite=args.overwrite,

@@ -22,7 +22,7 @@ def _cfg(tmp_path: Path, *sets: str, scenario: str = "line") -> dict:
 
 @pytest.mark.parametrize(("sets", "match"), [
     (("residual.policy=\"lyapunov\"",), "residual and task are not supported"),
-    (("curriculum=[\"line\", \"fleet5\"]",), r"same number of vehicles, got fleets of \[3, 5\]"),
+    (("residual.policy=\"lyapunov\"", "memory.integral=true"), "residual.integral instead"),
 ])
 def test_refusals_name_the_reason(tmp_path: Path, sets: tuple[str, ...], match: str) -> None:
     with pytest.raises(ValueError, match=match):
@@ -43,10 +43,11 @@ def test_cli_lists_the_learners_and_refuses_with_one_line(
     assert train_main(["--help"]) == 0
     assert "mappo" in capsys.readouterr().out
     rc = train_main(["mappo", "--scenario", "line", "--out", str(tmp_path / "r"),
-                     "--set", "curriculum=[\"line\", \"fleet5\"]"])
+                     "--set", "residual.policy=\"lyapunov\""])
     assert rc == 2
     err = capsys.readouterr().err
-    assert "same number of vehicles" in err and "Traceback" not in err
+    assert "residual and task are not supported" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
 
 
 @pytest.mark.skipif(importlib.util.find_spec("torchrl") is not None,

@@ -74,6 +74,19 @@ def test_critic_inputs_are_own_row_the_world_and_the_index() -> None:
     # a leading time axis is carried through
     stacked = tt.critic_inputs(np.stack([obs, obs + 100]), n)
     np.testing.assert_array_equal(stacked[1], tt.critic_inputs(obs + 100, n))
+    # padded to a fleet of 5: the absent vehicles' observations and indices read zeros
+    padded = tt.critic_inputs(obs, n, 5)
+    assert padded.shape == (worlds * n, dim * 6 + 5)
+    for row in range(worlds * n):
+        w, i = divmod(row, n)
+        world = np.concatenate([obs[w * n:(w + 1) * n].ravel(), np.zeros(2 * dim)])
+        expected = np.concatenate([obs[row], world, np.eye(5)[i]])
+        np.testing.assert_array_equal(padded[row], expected)
+    # curriculum blocks (start, stop, N): each block's rows padded to the largest N
+    big = np.arange(5 * dim, dtype=np.float32).reshape(5, dim) + 1000
+    both = tt.global_states(np.concatenate([obs, big]), [(0, 6, 3), (6, 11, 5)])
+    np.testing.assert_array_equal(both[:6], padded)
+    np.testing.assert_array_equal(both[6:], tt.critic_inputs(big, 5))
 
 
 @pytest.mark.parametrize("learner", ["mappo", "ippo"])
