@@ -57,7 +57,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from agents.residual import INTEGRATED, Residual, integrate
+from agents.residual import INTEGRATED, Residual, integral_binding, integrate
 from agents.run_folder import (
     BEST_DIR,
     MODEL_DIR,
@@ -366,9 +366,9 @@ def load_ppo(path: str | FsPath, device: str = "cpu", trust: bool = False,
                                      "scenario's control period: loading it needs the "
                                      "scenario (load_policy(spec, scenario))")
             sc = get_scenario(scenario)
-            sc = as_task_v1(sc) if version == "v1" else sc
             width = len(state.meta["observation_space"]["low"]) - len(INTEGRATED)
-            memory = (observation_names(sc, minimal=width == MINIMAL_DIM), sc.dt)
+            memory = integral_binding(as_task_v1(sc) if version == "v1" else sc,
+                                      minimal=width == MINIMAL_DIM)
         return TrainedPolicy(state.build_policy(), state.normalizer, str(state_dir),
                              state.num_timesteps, residual, state_layout(state.meta, record),
                              version, memory)

@@ -116,6 +116,12 @@ def integral_bounds() -> np.ndarray:
     return np.full(len(INTEGRATED), INTEGRAL_TIME * INTEGRAL_BAND)
 
 
+def integral_binding(scenario: Scenario, minimal: bool = False) -> tuple[tuple[str, ...], float]:
+    """What :func:`integrate` needs of the scenario a policy acts in: its observation
+    layout (full or ``minimal``) and its control period [s]."""
+    return tuple(observation_names(scenario, minimal)), scenario.dt
+
+
 def integrate(integral: np.ndarray, observation: np.ndarray, names: tuple[str, ...],
               dt: float) -> np.ndarray:
     """One control period of the integral feature: ``clip(I + dt * rho(e(obs)), -L, L)``,

@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -77,12 +76,6 @@ TRAINER = "torchrl"
 
 
 # --------------------------------------------------------------------------- networks
-def _torch() -> Any:
-    import torch
-
-    return torch
-
-
 def build_networks(cfg: Mapping[str, Any], learner: str, obs_space: Any,
                    n_agents: int) -> tuple[Any, Any, Any]:
     """(SB3 actor-critic policy, TorchRL actor, TorchRL critic) for ``learner``.
@@ -92,7 +85,7 @@ def build_networks(cfg: Mapping[str, Any], learner: str, obs_space: Any,
     policy's own value head on the observation; MAPPO's an MLP (``net_arch`` hidden
     layers, tanh, orthogonal initialisation) on ``critic_obs``.
     """
-    torch = _torch()
+    import torch
     from gymnasium import spaces
     from stable_baselines3.common.policies import ActorCriticPolicy
     from tensordict.nn import InteractionType, TensorDictModule
@@ -103,7 +96,7 @@ def build_networks(cfg: Mapping[str, Any], learner: str, obs_space: Any,
     policy = ActorCriticPolicy(obs_space, act_space, lambda _: ppo["learning_rate"],
                                **ppo["policy_kwargs"])
 
-    class Head(torch.nn.Module):  # type: ignore[name-defined]
+    class Head(torch.nn.Module):
         def __init__(self) -> None:
             super().__init__()
             self.policy = policy
@@ -118,7 +111,7 @@ def build_networks(cfg: Mapping[str, Any], learner: str, obs_space: Any,
         return_log_prob=True,  # training samples (TorchRL's default would be the mode)
         default_interaction_type=InteractionType.RANDOM)
     if LEARNERS[learner] == "local":
-        class Value(torch.nn.Module):  # type: ignore[name-defined]
+        class Value(torch.nn.Module):
             def __init__(self) -> None:
                 super().__init__()
                 self.policy = policy
@@ -139,7 +132,7 @@ def build_networks(cfg: Mapping[str, Any], learner: str, obs_space: Any,
 def central_critic(obs_dim: int, n_agents: int, hidden: Sequence[int]) -> Any:
     """MAPPO's value MLP on ``[own obs, all N obs, one-hot index]`` (tanh, orthogonal
     initialisation with SB3's gains: sqrt(2) hidden, 1 on the value)."""
-    torch = _torch()
+    import torch
     nn = torch.nn
     layers: list[Any] = []
     width = obs_dim * (n_agents + 1) + n_agents
@@ -195,7 +188,7 @@ def advantages(values: np.ndarray, next_values: np.ndarray, rewards: np.ndarray,
     :func:`~torchrl.objectives.value.functional.generalized_advantage_estimate` does
     the recursion (time on dim -2 of (slots, T, 1) tensors).
     """
-    torch = _torch()
+    import torch
     from torchrl.objectives.value.functional import generalized_advantage_estimate
 
     def col(a: np.ndarray, dtype: Any = torch.float32) -> Any:
@@ -245,7 +238,7 @@ class Rollout:
 def collect(env: Any, actor: Any, obs: np.ndarray, n_steps: int, log_prob_key: Any) -> Rollout:
     """Step the SB3 vec env ``env`` ``n_steps`` times from ``obs`` with actions sampled by
     the TorchRL ``actor`` (clipped to [-1, 1] for the env, stored as sampled)."""
-    torch = _torch()
+    import torch
     from tensordict import TensorDict
 
     slots, dim = obs.shape
@@ -313,7 +306,7 @@ def train_marl(config: Mapping[str, Any], learner: str, overwrite: bool = False,
     check_marl_config(cfg, learner)
     run = FsPath(cfg["out"])
     check_out(run, overwrite)
-    torch = _torch()
+    import torch
     from tensordict import TensorDict
     from torchrl.objectives import ClipPPOLoss
 
@@ -498,9 +491,3 @@ def main(learner: str, argv: Sequence[str]) -> int:
         return 0
 
     return run_command(f"coordpf train {learner}", body, args.debug)
-
-
-def describe_run(run: str | FsPath) -> dict[str, Any]:
-    """The learner, critic and wall time a run folder records (for tables)."""
-    doc = json.loads((FsPath(run) / CONFIG_FILE).read_text())
-    return {k: doc.get(k) for k in ("learner", "trainer", "critic", "wall_s", "seed")}

@@ -64,7 +64,7 @@ import numpy as np
 
 from agents.algorithms import ALGORITHMS as SB3_ALGORITHMS
 from agents.algorithms import Algorithm, get_algorithm, unknown_keys
-from agents.residual import ResidualSpec
+from agents.residual import ResidualSpec, integral_binding
 from agents.run_folder import (
     BEST_DIR,
     CHECKPOINT_DIR,
@@ -618,7 +618,7 @@ def evaluate_for_selection(cfg: Mapping[str, Any], model: Any, norm: Any,
     residuals = residuals if residuals is not None else [None] * len(scenarios)
     memory = memory_integral(cfg)
     runs = [evaluate(TrainedPolicy(model, norm, "training", residual=res,
-                                   memory=(observation_names(sc, cfg["minimal_obs"]), sc.dt)
+                                   memory=integral_binding(sc, cfg["minimal_obs"])
                                    if memory else None),
                      sc, cfg["eval"]["episodes"], cfg["eval"]["seed"], cfg["minimal_obs"])
             for sc, res in zip(scenarios, residuals, strict=True)]

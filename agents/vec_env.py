@@ -51,9 +51,15 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from agents.residual import INTEGRATED, Residual, ResidualSpec, integral_bounds, integrate
+from agents.residual import (
+    INTEGRATED,
+    Residual,
+    ResidualSpec,
+    integral_binding,
+    integral_bounds,
+    integrate,
+)
 from coordpf_env.actions import ACTION_DIM, check_action, check_finite_rows
-from coordpf_env.observation import observation_names
 from coordpf_env.scenario import Scenario, get_scenario
 from coordpf_env.task import FleetTask
 from coordpf_env.validate import (
@@ -393,8 +399,8 @@ class IntegralVecEnv(VecEnvWrapper):
         space = venv.observation_space
         assert isinstance(space, spaces.Box)
         super().__init__(venv, observation_space=integral_space(space))
-        self.blocks = [(b.offset, b.stop, observation_names(b.scenario, venv.minimal_obs),
-                        b.scenario.dt) for b in venv.blocks]
+        self.blocks = [(b.offset, b.stop, *integral_binding(b.scenario, venv.minimal_obs))
+                       for b in venv.blocks]
         self.integral = np.zeros((self.num_envs, len(INTEGRATED)))
         self._obs: np.ndarray | None = None
 
