@@ -26,15 +26,20 @@ Hessian, CasADi's ``sqpmethod`` with its active-set QP solver ``qrqp``).
 
 Objective per node: w_formation e_f^2 + w_cross y_e^2 + w_along s_e^2 +
 w_heading (1 - cos psi_e) + w_coordination delta_s^2 + w_speed (s_dot - v_ref)^2 +
-w_effort |u / u_max|^2, with e_f^2 = (s_e - delta_s)^2 + y_e^2 for a follower (the
-vehicle's offset from its slot, delta_s ahead of its target on its own path; S7's
-formation error to first order in the curvature) and y_e^2 for the leader (its distance
-to the path), s_dot the target's speed (S2), v_ref = v_1^d(t) for the leader (so its
-target moves as the followers predict) and (1 - d kappa(slot)) v_1^d for a follower
-(delta_s' = 0). The S2/S4 terms are light: in a current the vehicle sits s_e = w_t / k1
-ahead of its target at steady state (the target law is water-relative), so a follower
-at its slot has delta_s = s_e != 0, and heavy S2/S4 terms would hold it off its slot.
-The last node's error terms are weighted ``terminal`` times. Constraints: the
+w_effort |(u - u_ss(x)) / u_max|^2, with e_f^2 = (s_e - delta_s)^2 + y_e^2 for a
+follower (the vehicle's offset from its slot, delta_s ahead of its target on its own
+path; S7's formation error to first order in the curvature) and y_e^2 for the leader
+(its distance to the path), s_dot the target's speed (S2), v_ref = v_1^d(t) for the
+leader (so its target moves as the followers predict) and (1 - d kappa(slot)) v_1^d for
+a follower (delta_s' = 0). The S2/S4 terms are light: in a current the vehicle sits
+s_e = w_t / k1 ahead of its target at steady state (the target law is water-relative),
+so a follower at its slot has delta_s = s_e != 0, and heavy S2/S4 terms would hold it
+off its slot. u_ss(x) is the command that holds the velocity states of x steady
+(``effort=steady``, :meth:`VehicleProblem.steady_input`: on the S9 models the surge
+force that balances the damping at speed and the torque that holds the yaw rate; zero
+for the kinematic model), so that holding a dynamic vehicle on its path at speed costs
+nothing; ``effort=absolute`` charges u itself. The last node's error terms are weighted
+``terminal`` times. Constraints: the
 actuator bounds (S1: |a| <= a_max, |r| <= r_max and 0 <= v <= v_max; S9: |F| <= F_max,
 |N| <= N_max), and the dynamics. Warm start: the previous plan shifted by one period
 (primal and dual); where the SQP fails (large errors make the problem strongly
@@ -70,6 +75,9 @@ from coordpf_env.validate import Choice, Integer, Number, fail, spec, validate_f
 from coordpf_env.vehicles import AUV3DOF, DynamicUnicycle, Kinematic, auv_rates, unicycle_rates
 
 CURRENT_MODES = ("oracle", "blind")
+#: what the effort term charges: the command's deviation from the input that holds the
+#: velocity states steady (``steady``), or the command itself (``absolute``)
+EFFORT_MODES = ("steady", "absolute")
 #: longest RK4 step of the prediction model [s] (each period takes the fewest such steps)
 RK4_STEP_MAX = 0.1
 _W = Number(0.0, 1e6, unit="")
@@ -84,6 +92,8 @@ class MPCSettings:
         period: control period [s] (rounded to a multiple of the env's dt), in (0, 10].
         current: ``oracle`` (the model knows the water velocity, S8a) or ``blind``.
         w_*: the weights of the objective (module docstring), each in [0, 1e6].
+        effort: ``steady`` (the effort term charges u - u_ss(x), u_ss the input that holds
+            the velocity states steady at x) or ``absolute`` (it charges u).
         terminal: factor on the last node's error terms, in [0, 1e6].
         max_iter: SQP iterations per solve, 1..1000.
     """
@@ -100,6 +110,7 @@ class MPCSettings:
     w_coordination: float = field(default=0.02, metadata=spec(_W))
     w_speed: float = field(default=0.5, metadata=spec(_W))
     w_effort: float = field(default=0.05, metadata=spec(_W))
+    effort: str = field(default="steady", metadata=spec(Choice(EFFORT_MODES)))
     terminal: float = field(default=5.0, metadata=spec(_W))
     max_iter: int = field(default=20, metadata=spec(Integer(1, 1000)))
 
@@ -137,7 +148,7 @@ class VehicleProblem:
         self.sub = self.steps * scenario.substeps
         lim = scenario.limits
         if isinstance(model, Kinematic):
-            self.names = ("s_e", "y_e", "psi_e", "v", "p", "delta_s")
+            self.names: tuple[str, ...] = ("s_e", "y_e", "psi_e", "v", "p", "delta_s")
             self.u_max = (lim.a_max, lim.r_max)
         else:
             extra = ("r", "sway") if isinstance(model, AUV3DOF) else ("r",)
@@ -203,6 +214,20 @@ class VehicleProblem:
         rows.extend([s_dot, c - s_dot])
         return ca.vertcat(*rows)
 
+    def steady_input(self, ca: Any, x: Any) -> Any:
+        """u_ss(x): the command that holds the velocity states of x steady (their rates
+        zero). The kinematic model's velocity state v has rate a, so u_ss = (0, 0) (the yaw
+        rate r is a command, not a state); the S9 models are affine in (F, N), so
+        u_ss = -B^-1 f(x, 0) with B = df/du of the actuated rows (v and r: the surge force
+        that balances the damping at speed, the torque that holds the yaw rate)."""
+        if isinstance(self.model, Kinematic):
+            return ca.DM.zeros(2)
+        rows = [self.ix["v"], self.ix["r"]]
+        u = ca.SX.sym("u", 2)
+        f = self.rates(ca, x, u, ca.DM.zeros(4))[rows]
+        f0 = ca.substitute(f, u, ca.DM.zeros(2))
+        return ca.solve(ca.jacobian(f, u), -f0)
+
     # ------------------------------------------------------------------ NLP
     def _build_nlp(self, ca: Any) -> None:
         s, m, nx = self.settings, self.m, self.nx
@@ -229,7 +254,8 @@ class VehicleProblem:
                    + s.w_heading * (1 - ca.cos(psi_e)) + s.w_coordination * fol * ds**2
                    + s.w_speed * (s_dot - vref[k]) ** 2)
             cost += (s.terminal if k == m - 1 else 1.0) * err
-            cost += s.w_effort * ((U[0, k] / umax[0]) ** 2 + (U[1, k] / umax[1]) ** 2)
+            du = U[:, k] - self.steady_input(ca, X[:, k]) if s.effort == "steady" else U[:, k]
+            cost += s.w_effort * ((du[0] / umax[0]) ** 2 + (du[1] / umax[1]) ** 2)
         w = ca.vertcat(ca.vec(X), ca.vec(U))
         nlp = {"x": w, "p": params, "f": cost, "g": ca.vertcat(*cons)}
         # SQP (exact Hessian, regularised to convex QPs) with CasADi's active-set QP solver:
@@ -517,7 +543,7 @@ def settings_from_params(params: dict[str, str], spec_text: str) -> MPCSettings:
                          f"allowed: {sorted(fields)}")
     values: dict[str, Any] = {}
     for k, text in params.items():
-        if k == "current":
+        if k in ("current", "effort"):  # the word-valued settings
             values[k] = text
             continue
         try:

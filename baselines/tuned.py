@@ -7,8 +7,10 @@ A tuned spec is a JSON file (:data:`FORMAT`) written by ``coordpf tune``
 - ``lyapunov@tuned/lyapunov/paper.json``: the S5 law (backstepping on it for the S9
   models) with the gains of that file;
 - ``lyapunov@DIR``: per scenario, the file ``DIR/<scenario>.json``, or for a scenario
-  under an operating condition (``paper@current``) without a file of its own, the file
-  of its base scenario (``DIR/paper.json``);
+  under an operating condition (``paper@lag``) without a file of its own, the file of
+  the preset that is the same scenario under another name (``DIR/paper_lag.json``: the
+  suite's ``paper@<label>`` is the ``paper_<label>`` preset), else the file of its base
+  scenario (``DIR/circle.json`` for ``circle@lag``, gains tuned in the ideal world);
 - ``lyapunov@tuned`` / ``ilos@tuned``: the shipped directory :data:`SHIPPED_DIR`
   ``/<policy>/``.
 
@@ -63,14 +65,26 @@ def spec_file(policy: str, path: str, scenario_name: str) -> FsPath:
     if not root.is_dir():
         raise ValueError(f"policy spec '{policy}@{path}': {str(root)!r} is neither a tuned spec "
                          "file nor a directory of them")
-    base = scenario_name.partition("@")[0]
-    for name in dict.fromkeys((scenario_name, base)):
+    names = candidate_names(scenario_name)
+    for name in names:
         f = root / f"{name}.json"
         if f.is_file():
             return f
     raise ValueError(f"policy spec '{policy}@{path}': no tuned spec for scenario "
-                     f"{scenario_name!r} in {str(root)!r} (looked for {scenario_name}.json"
-                     + (f" and {base}.json" if base != scenario_name else "") + ")")
+                     f"{scenario_name!r} in {str(root)!r} (looked for "
+                     + ", ".join(f"{n}.json" for n in names) + ")")
+
+
+def candidate_names(scenario_name: str) -> tuple[str, ...]:
+    """The scenario names whose tuned spec ``POLICY@DIR`` takes for a scenario, in order:
+    its own, then for ``base@label`` the preset ``base_label`` where one exists (the same
+    scenario under another name), then ``base``."""
+    from coordpf_env.scenario import SCENARIOS
+
+    base, sep, label = scenario_name.partition("@")
+    preset = f"{base}_{label}"
+    alias = (preset,) if sep and preset in SCENARIOS else ()
+    return tuple(dict.fromkeys((scenario_name, *alias, base)))
 
 
 def _fail(path: FsPath, field: str, value: Any, allowed: str) -> ValueError:

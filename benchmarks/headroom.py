@@ -11,7 +11,10 @@ from any of them), keeps per scenario the cases every row has (paired), and writ
 with its 95% percentile-bootstrap interval, linear axis), ``headroom.md`` and
 ``headroom.json`` (per scenario: the rows' means and intervals, the best learned
 policy, and the probability that each reference row ``--versus`` improves on the paper's
-law and on ILOS, :func:`benchmarks.stats.probability_of_improvement`). ``--learned``
+law and on ILOS, :func:`benchmarks.stats.probability_of_improvement`), and, pooled per
+operating condition (the label after ``@`` of the scenario names; ``none`` without) and
+over all scenarios, the probability that each ``--versus`` row improves on every other
+row, with the scenarios as groups (each scenario weighs the same). ``--learned``
 names bench policy labels of learned policies (repeatable): the figure's "best learned"
 row is, per scenario, the one of them with the lowest mean, so the figure is regenerated
 as new policies ship by passing their labels.
@@ -31,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks import stats
+from benchmarks.cases import split_name
 
 BEST_LEARNED = "best learned"
 METRIC = "formation_rms"
@@ -97,6 +101,60 @@ def headroom(cases: dict[str, dict[tuple[str, int], list[float]]], rows: Sequenc
     return doc
 
 
+#: the key of the comparison over every scenario in :func:`pooled`
+ALL = "all"
+
+
+def pooled(cases: dict[str, dict[tuple[str, int], list[float]]],
+           rows: Sequence[tuple[str, str]], versus: Sequence[str],
+           n_boot: int = stats.N_BOOT) -> dict[str, dict[str, dict[str, Any]]]:
+    """condition -> versus row -> other row -> P(versus row better) [point, low, high] with
+    the paired cases and scenarios behind it: per operating condition and over ``all``,
+    on the cases both rows have, the scenarios as groups."""
+    names = dict((lab, n) for n, lab in rows)
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for v in versus:
+        if v not in names:
+            raise ValueError(f"--versus {v!r} is not the label of a --row; rows: "
+                             f"{list(names)}")
+        for other, other_name in names.items():
+            if other == v:
+                continue
+            keys = sorted(set(cases[v]) & set(cases[other]))
+            by: dict[str, list[tuple[str, int]]] = {}
+            for k in keys:
+                by.setdefault(split_name(k[0])[1], []).append(k)
+            if len(by) > 1:
+                by[ALL] = keys
+            for cond, ks in by.items():
+                x = np.array([np.mean(cases[v][k]) for k in ks])
+                y = np.array([np.mean(cases[other][k]) for k in ks])
+                p = stats.probability_of_improvement(x[None], y[None],
+                                                     groups=[k[0] for k in ks], n_boot=n_boot)
+                out.setdefault(cond, {}).setdefault(names[v], {})[other_name] = {
+                    "p_better": list(p), "cases": len(ks),
+                    "scenarios": len({k[0] for k in ks})}
+    return out
+
+
+def pooled_markdown(pool: dict[str, dict[str, dict[str, Any]]], names: Sequence[str]) -> str:
+    """The pooled comparisons as one table: a line per (condition, versus row)."""
+    if not pool:
+        return ""
+    lines = ["", "P(row better than ...) on formation RMS, pooled per operating condition "
+             "and over all scenarios (scenarios as groups) [95% CI]:", "",
+             "| condition | row | scenarios | cases | " + " | ".join(f"vs {n}" for n in names)
+             + " |", "|---|---|---:|---:|" + "---|" * len(names)]
+    for cond, by_row in pool.items():
+        for row, others in by_row.items():
+            any_other = next(iter(others.values()))
+            cells = [("—" if n not in others else "{:.2f} [{:.2f}, {:.2f}]".format(
+                *others[n]["p_better"])) for n in names]
+            lines.append(f"| {cond} | {row} | {any_other['scenarios']} | "
+                         f"{any_other['cases']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _estimate(x: np.ndarray, n_boot: int) -> dict[str, float]:
     e = stats.bootstrap_mean(x, n_boot=n_boot)
     return {"mean": e.value, "lo": e.low, "hi": e.high}
@@ -138,7 +196,7 @@ def figure(doc: dict[str, Any], names: Sequence[str], path: FsPath) -> None:
     import matplotlib.pyplot as plt
 
     scen = list(doc)
-    cols = 6
+    cols = min(6, len(scen))
     nrows = math.ceil(len(scen) / cols)
     fig, axes = plt.subplots(nrows, cols, figsize=(2.6 * cols, 1.9 * nrows + 0.8),
                              squeeze=False, layout="constrained")
@@ -188,7 +246,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(sys.argv[1:] if argv is None else argv)
     try:
         rows = [parse_row(r) for r in a.row]
-        doc = headroom(read_cases(a.results), rows, a.learned, a.versus, a.n_boot)
+        cases = read_cases(a.results)
+        doc = headroom(cases, rows, a.learned, a.versus, a.n_boot)
+        pool = pooled(cases, rows, a.versus, a.n_boot)
     except ValueError as err:
         print(f"benchmarks.headroom: {err}", file=sys.stderr)
         return 2
@@ -197,8 +257,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     names = [n for n, _ in rows] + ([BEST_LEARNED] if a.learned else [])
     (out / "headroom.json").write_text(json.dumps(
         {"results": a.results, "rows": rows, "learned": a.learned, "versus": a.versus,
-         "metric": METRIC, "scenarios": doc}, indent=1) + "\n")
-    table = markdown(doc, names, a.versus)
+         "metric": METRIC, "scenarios": doc, "pooled": pool}, indent=1) + "\n")
+    table = markdown(doc, names, a.versus) + pooled_markdown(pool, [n for n, _ in rows])
     (out / "headroom.md").write_text(table)
     figure(doc, names, out / "headroom.png")
     print(table)

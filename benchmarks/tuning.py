@@ -2,6 +2,7 @@
 
     coordpf tune POLICY --scenario NAME [--trials N] [--cases K] [--out FILE]
                  [--objective formation_rms|formation_rms_last_half] [--effort-weight W]
+                 [--last-half-weight W]
                  [--seed S] [--workers N | --ray [ADDRESS]] [--debug]
 
 POLICY is ``lyapunov`` (the S5 law; on the S9 vehicle models the backstepping
@@ -13,8 +14,10 @@ Cases. Each trial runs the policy on the same K **training cases** of the scenar
 (:func:`benchmarks.cases.training_case`): seeds below
 :data:`benchmarks.cases.EVAL_SEED_MIN`, while every benchmark case's seed is at or above
 it, so tuning never sees a benchmark episode. The objective is the mean over the cases
-of the formation RMS (S7; or its last-half value), plus ``effort_weight`` times the mean
-control effort, plus the corridor width times the fraction of terminated episodes.
+of the formation RMS (S7; or its last-half value), plus ``last_half_weight`` times the
+mean last-half formation RMS (a steady-state term: gains tuned on the whole episode alone
+may buy transient with a steady offset), plus ``effort_weight`` times the mean control
+effort, plus the corridor width times the fraction of terminated episodes.
 
 Search. Optuna's TPE sampler (multivariate, seeded), the default gains enqueued as the
 first trial, so the result is never worse than the defaults on the training cases.
@@ -104,6 +107,7 @@ class Objective:
     cases: int = DEFAULT_CASES
     metric: str = "formation_rms"
     effort_weight: float = 0.0
+    last_half_weight: float = 0.0
     master_seed: int = TUNING_SEED
 
     def __post_init__(self) -> None:
@@ -113,9 +117,10 @@ class Objective:
             raise ValueError(f"--objective must be one of {list(OBJECTIVES)}, got {self.metric!r}")
         if isinstance(self.cases, bool) or not isinstance(self.cases, int) or self.cases < 1:
             raise ValueError(f"--cases must be an integer >= 1, got {self.cases!r}")
-        if not (math.isfinite(self.effort_weight) and self.effort_weight >= 0.0):
-            raise ValueError(f"--effort-weight must be a finite number >= 0, got "
-                             f"{self.effort_weight!r}")
+        for flag, w in (("--effort-weight", self.effort_weight),
+                        ("--last-half-weight", self.last_half_weight)):
+            if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0.0):
+                raise ValueError(f"{flag} must be a finite number >= 0, got {w!r}")
 
     def training_cases(self) -> tuple[Case, ...]:
         sc = find_scenario(self.scenario_name)
@@ -133,10 +138,14 @@ class Objective:
         effort = np.mean([r.metrics["effort"] for r in results])
         terminated = np.mean([r.terminated for r in results])
         value = float(metric + self.effort_weight * effort + sc.corridor * terminated)
+        if self.last_half_weight:  # only where asked (0 x a non-finite last half is NaN)
+            value += self.last_half_weight * float(
+                np.mean([r.metrics["formation_rms_last_half"] for r in results]))
         return value if math.isfinite(value) else float(sc.corridor * 10.0)
 
     def describe(self) -> dict[str, Any]:
         return {"metric": self.metric, "effort_weight": self.effort_weight,
+                "last_half_weight": self.last_half_weight,
                 "terminated_penalty": "corridor x fraction of terminated cases",
                 "cases": self.cases, "master_seed": self.master_seed,
                 "seeds": [c.seed for c in self.training_cases()],
@@ -293,6 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="S7 metric averaged over the cases (default formation_rms)")
     p.add_argument("--effort-weight", type=float, default=0.0,
                    help="adds this times the mean control effort to the objective (default 0)")
+    p.add_argument("--last-half-weight", type=float, default=0.0,
+                   help="adds this times the mean last-half formation RMS (a steady-state "
+                        "term) to the objective (default 0)")
     p.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
     p.add_argument("--workers", type=int, default=1,
                    help="trials evaluated at a time (processes, or Ray Tune's concurrency)")
@@ -317,7 +329,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"--workers must be an integer >= 1, got {a.workers}")
         if a.seed < 0:
             raise ValueError(f"--seed must be an integer >= 0, got {a.seed}")
-        objective = Objective(a.policy, a.scenario, a.cases, a.objective, a.effort_weight)
+        objective = Objective(a.policy, a.scenario, a.cases, a.objective, a.effort_weight,
+                              a.last_half_weight)
         sc = find_scenario(a.scenario)
         default_gains(a.policy, sc)  # the policy must act on this scenario (ilos: kinematic)
         out = a.out or FsPath("tuned") / a.policy / f"{a.scenario}.json"

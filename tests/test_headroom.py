@@ -58,3 +58,39 @@ def test_headroom_refuses_unknown_labels_and_folders(tmp_path: Path,
     assert main(["--results", str(tmp_path / "none"), "--row", "lyapunov",
                  "--out", str(tmp_path / "o")]) == 2
     assert "cases.csv" in capsys.readouterr().err
+
+
+def test_pooled_comparison_per_condition_weighs_scenarios_equally(tmp_path: Path) -> None:
+    """P(MPC better than X) pooled per condition and over all, scenarios as groups, against
+    the fractions counted by hand: on `s` (6 cases) MPC beats the law on 6 and ILOS on 3;
+    on `t@current` (2 cases) the law on 1 and ILOS on 0; on `u@current` (4 cases) ties
+    with the law on all (1/2 each) and beats ILOS on 4."""
+    law_s = np.arange(1.0, 7.0)
+    rows = [("lyapunov", "s", i, v) for i, v in enumerate(law_s)]
+    rows += [("ilos", "s", i, v) for i, v in enumerate([0.1, 0.1, 0.1, 9, 9, 9])]
+    rows += [("mpc", "s", i, 0.5) for i in range(6)]
+    rows += [("lyapunov", "t@current", i, v) for i, v in enumerate([2.0, 0.1])]
+    rows += [("ilos", "t@current", i, 0.1) for i in range(2)]
+    rows += [("mpc", "t@current", i, 1.0) for i in range(2)]
+    rows += [("lyapunov", "u@current", i, 1.0) for i in range(4)]
+    rows += [("ilos", "u@current", i, 3.0) for i in range(4)]
+    rows += [("mpc", "u@current", i, 1.0) for i in range(4)]
+    _write(tmp_path / "a", rows)
+    out = tmp_path / "out"
+    assert main(["--results", str(tmp_path / "a"), "--row", "law=lyapunov", "--row",
+                 "ILOS=ilos", "--row", "MPC=mpc", "--versus", "mpc", "--n-boot", "200",
+                 "--out", str(out)]) == 0
+    pool = json.loads((out / "headroom.json").read_text())["pooled"]
+    expect = {"none": {"law": 6 / 6, "ILOS": 3 / 6},
+              "current": {"law": (1 / 2 + 1 / 2) / 2, "ILOS": (0 / 2 + 4 / 4) / 2},
+              "all": {"law": (1 + 1 / 2 + 1 / 2) / 3, "ILOS": (1 / 2 + 0 + 1) / 3}}
+    for cond, by_other in expect.items():
+        for other, p in by_other.items():
+            got = pool[cond]["MPC"][other]
+            assert got["p_better"][0] == pytest.approx(p), (cond, other)
+            assert got["p_better"][1] - 1e-12 <= got["p_better"][0] <= got["p_better"][2] + 1e-12
+    assert pool["current"]["MPC"]["law"]["scenarios"] == 2
+    assert pool["all"]["MPC"]["law"]["cases"] == 12
+    assert "| current | MPC | 2 | 6 |" in (out / "headroom.md").read_text()
+    assert main(["--results", str(tmp_path / "a"), "--row", "law=lyapunov",
+                 "--versus", "ilos", "--out", str(out)]) == 2  # not a row: a clear error

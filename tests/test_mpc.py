@@ -90,6 +90,46 @@ def test_model_rates_match_the_env_derivative(name: str, current: bool) -> None:
     assert ca is not None
 
 
+@pytest.mark.parametrize("name", ["line", "paper_dynamic", "paper_auv"])
+def test_steady_input_holds_the_velocities(name: str) -> None:
+    """u_ss(x) of the effort term against the S9 equations solved by hand for the force and
+    torque that zero v' and r' (m_u u' = F + m_v v r - d_u(u), m_r r' = N + (m_u - m_v) u v
+    - d_r(r) for the AUV; F = d_v v, N = d_r r for the dynamic unicycle; 0 kinematic)."""
+    sc = SCENARIOS[name]
+    ca = _casadi()
+    problem = VehicleProblem(sc, MPCSettings())
+    x = ca.SX.sym("x", problem.nx)
+    u_ss = ca.Function("u_ss", [x], [problem.steady_input(ca, x)])
+    m, ix = sc.vehicle, problem.ix
+    for seed in range(3):
+        x0 = np.random.default_rng(seed).normal(size=problem.nx)
+        got = np.asarray(u_ss(x0)).ravel()
+        if "sway" in ix:
+            u, v, r = x0[ix["v"]], x0[ix["sway"]], x0[ix["r"]]
+            expect = [m.d_u1 * u + m.d_u2 * abs(u) * u - m.m_v * v * r,
+                      m.d_r1 * r + m.d_r2 * abs(r) * r - (m.m_u - m.m_v) * u * v]
+        elif "r" in ix:
+            expect = [m.d_v * x0[ix["v"]], m.d_r * x0[ix["r"]]]
+        else:
+            expect = [0.0, 0.0]
+        np.testing.assert_allclose(got, expect, rtol=1e-9, atol=1e-9)
+
+
+def test_steady_effort_holds_a_dynamic_vehicle_on_its_path() -> None:
+    """On the dynamic unicycle (S9) holding speed needs a steady force F = d_v v: charged as
+    effort (``effort=absolute``) it costs formation error for good; charged about the
+    steady input (the default) it does not."""
+    sc = Scenario(name="dyn_line", path=Line(start=(0.0, 0.0), heading=0.0, length=400.0),
+                  offsets=(0.0, 4.0), start=RandomStart(cross=(1.0, 1.0), heading=(0.0, 0.0)),
+                  horizon=40.0, vehicle=SCENARIOS["paper_dynamic"].vehicle)
+    tail = {}
+    for spec in ("mpc", "mpc:effort=absolute"):
+        traj = _run(sc, spec)[0][0]
+        assert not traj.terminated
+        tail[spec] = float(np.mean(traj.formation_error[-50:]))
+    assert tail["mpc"] < 0.2 * tail["mpc:effort=absolute"]
+
+
 # ------------------------------------------------------------------ closed loop
 def _start(sc: Scenario, cross: float, heading: float) -> Scenario:
     return dataclasses.replace(sc, start=RandomStart(

@@ -45,7 +45,7 @@ def test_conditioned_training_cases_share_their_base_starts() -> None:
 
 pytest.importorskip("optuna", reason="the [tune] extra (optuna) is not installed")
 
-from benchmarks.tuning import Objective, find_scenario, main, search_local  # noqa: E402
+from benchmarks.tuning import Objective, default_gains, find_scenario, main, search_local  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -143,3 +143,38 @@ def test_shipped_tuned_specs_load_for_every_scenario_they_name() -> None:
         assert doc["command"].startswith(f"coordpf tune {doc['policy']} --scenario")
         assert doc["wall_s"] > 0
         load_policy(f"{doc['policy']}@tuned", find_scenario(doc["scenario"]))
+
+
+def test_last_half_weight_adds_the_steady_state_term(capsys: pytest.CaptureFixture[str]
+                                                     ) -> None:
+    """objective(w) = whole-episode objective + w x the last-half objective (no episode
+    terminates, so neither carries the corridor penalty); in a cross current the paper's
+    law keeps a steady offset (S8a), so the term is not negligible."""
+    name = "circle@current"
+    gains = default_gains("lyapunov", find_scenario(name))
+    plain = Objective("lyapunov", name, 2)(gains)
+    last = Objective("lyapunov", name, 2, metric="formation_rms_last_half")(gains)
+    both = Objective("lyapunov", name, 2, last_half_weight=3.0)
+    assert last > 0.05
+    assert both(gains) == pytest.approx(plain + 3.0 * last, rel=1e-12)
+    assert both.describe()["last_half_weight"] == 3.0
+    assert main(["lyapunov", "--scenario", "line", "--last-half-weight", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "--last-half-weight" in err and "-1" in err
+
+
+def test_a_conditioned_suite_scenario_takes_the_spec_of_its_preset() -> None:
+    """``paper@lag`` is the ``paper_lag`` preset under another name, so ``lyapunov@tuned``
+    takes ``paper_lag.json``; ``circle@lag`` has no preset and takes ``circle.json``."""
+    import dataclasses
+
+    from coordpf_env.scenario import SCENARIOS
+
+    for scenario, file in (("paper@lag", "paper_lag"), ("paper@current", "paper_current"),
+                           ("circle@lag", "circle"), ("paper", "paper")):
+        sc = find_scenario(scenario)
+        if file.startswith("paper_"):  # the premise: the same scenario under another name
+            assert dataclasses.replace(SCENARIOS[file], name=sc.name) == sc
+        doc = json.loads((SHIPPED_DIR / "lyapunov" / f"{file}.json").read_text())
+        policy = load_policy("lyapunov@tuned", sc)
+        assert {k: getattr(policy.gains, k) for k in doc["gains"]} == doc["gains"], scenario

@@ -292,11 +292,12 @@ def learners(file: str) -> str:
 
 def headroom(file: str) -> str:
     """The tables of a ``python -m benchmarks.headroom`` run (its headroom.json)."""
-    from benchmarks.headroom import BEST_LEARNED, markdown
+    from benchmarks.headroom import BEST_LEARNED, markdown, pooled_markdown
 
     doc = _json(file)
     names = [n for n, _ in doc["rows"]] + ([BEST_LEARNED] if doc["learned"] else [])
-    return markdown(doc["scenarios"], names, doc.get("versus", []))
+    return (markdown(doc["scenarios"], names, doc.get("versus", []))
+            + pooled_markdown(doc.get("pooled", {}), [n for n, _ in doc["rows"]]))
 
 
 def dynamics_figures(file: str = "figures/s9_metrics.json") -> str:
