@@ -26,7 +26,7 @@ Hessian, CasADi's ``sqpmethod`` with its active-set QP solver ``qrqp``).
 
 Objective per node: w_formation e_f^2 + w_cross y_e^2 + w_along s_e^2 +
 w_heading (1 - cos psi_e) + w_coordination delta_s^2 + w_speed (s_dot - v_ref)^2 +
-w_effort |(u - u_ss(x)) / u_max|^2, with e_f^2 = (s_e - delta_s)^2 + y_e^2 for a
+w_effort |(u - u_ref) / u_max|^2, with e_f^2 = (s_e - delta_s)^2 + y_e^2 for a
 follower (the vehicle's offset from its slot, delta_s ahead of its target on its own
 path; S7's formation error to first order in the curvature) and y_e^2 for the leader
 (its distance to the path), s_dot the target's speed (S2), v_ref = v_1^d(t) for the
@@ -34,11 +34,12 @@ leader (so its target moves as the followers predict) and (1 - d kappa(slot)) v_
 a follower (delta_s' = 0). The S2/S4 terms are light: in a current the vehicle sits
 s_e = w_t / k1 ahead of its target at steady state (the target law is water-relative),
 so a follower at its slot has delta_s = s_e != 0, and heavy S2/S4 terms would hold it
-off its slot. u_ss(x) is the command that holds the velocity states of x steady
+off its slot. u_ref is 0 (``effort=absolute``, the default: the command itself is
+charged) or u_ss(x), the command that holds the velocity states of x steady
 (``effort=steady``, :meth:`VehicleProblem.steady_input`: on the S9 models the surge
 force that balances the damping at speed and the torque that holds the yaw rate; zero
-for the kinematic model), so that holding a dynamic vehicle on its path at speed costs
-nothing; ``effort=absolute`` charges u itself. The last node's error terms are weighted
+for the kinematic model, where both modes coincide), so that holding a dynamic vehicle
+on its path at speed costs nothing. The last node's error terms are weighted
 ``terminal`` times. Constraints: the
 actuator bounds (S1: |a| <= a_max, |r| <= r_max and 0 <= v <= v_max; S9: |F| <= F_max,
 |N| <= N_max), and the dynamics. Warm start: the previous plan shifted by one period
@@ -92,8 +93,8 @@ class MPCSettings:
         period: control period [s] (rounded to a multiple of the env's dt), in (0, 10].
         current: ``oracle`` (the model knows the water velocity, S8a) or ``blind``.
         w_*: the weights of the objective (module docstring), each in [0, 1e6].
-        effort: ``steady`` (the effort term charges u - u_ss(x), u_ss the input that holds
-            the velocity states steady at x) or ``absolute`` (it charges u).
+        effort: ``absolute`` (the effort term charges u; the default) or ``steady`` (it
+            charges u - u_ss(x), u_ss the input that holds the velocity states steady at x).
         terminal: factor on the last node's error terms, in [0, 1e6].
         max_iter: SQP iterations per solve, 1..1000.
     """
@@ -110,7 +111,7 @@ class MPCSettings:
     w_coordination: float = field(default=0.02, metadata=spec(_W))
     w_speed: float = field(default=0.5, metadata=spec(_W))
     w_effort: float = field(default=0.05, metadata=spec(_W))
-    effort: str = field(default="steady", metadata=spec(Choice(EFFORT_MODES)))
+    effort: str = field(default="absolute", metadata=spec(Choice(EFFORT_MODES)))
     terminal: float = field(default=5.0, metadata=spec(_W))
     max_iter: int = field(default=20, metadata=spec(Integer(1, 1000)))
 

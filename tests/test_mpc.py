@@ -117,17 +117,17 @@ def test_steady_input_holds_the_velocities(name: str) -> None:
 
 def test_steady_effort_holds_a_dynamic_vehicle_on_its_path() -> None:
     """On the dynamic unicycle (S9) holding speed needs a steady force F = d_v v: charged as
-    effort (``effort=absolute``) it costs formation error for good; charged about the
-    steady input (the default) it does not."""
+    effort (``effort=absolute``, the default) it costs formation error for good; charged
+    about the steady input (``effort=steady``) it does not."""
     sc = Scenario(name="dyn_line", path=Line(start=(0.0, 0.0), heading=0.0, length=400.0),
                   offsets=(0.0, 4.0), start=RandomStart(cross=(1.0, 1.0), heading=(0.0, 0.0)),
                   horizon=40.0, vehicle=SCENARIOS["paper_dynamic"].vehicle)
     tail = {}
-    for spec in ("mpc", "mpc:effort=absolute"):
+    for spec in ("mpc:effort=steady", "mpc"):
         traj = _run(sc, spec)[0][0]
         assert not traj.terminated
         tail[spec] = float(np.mean(traj.formation_error[-50:]))
-    assert tail["mpc"] < 0.2 * tail["mpc:effort=absolute"]
+    assert tail["mpc:effort=steady"] < 0.2 * tail["mpc"]
 
 
 # ------------------------------------------------------------------ closed loop
