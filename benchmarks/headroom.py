@@ -41,17 +41,24 @@ METRIC = "formation_rms"
 
 
 def read_cases(folders: Sequence[str]) -> dict[str, dict[tuple[str, int], list[float]]]:
-    """policy label -> (scenario, case) -> the metric of each run (several for a group)."""
+    """policy label -> (scenario, case) -> the metric of each run (several for a group).
+
+    A later folder's rows replace an earlier folder's for the same policy, scenario and
+    case, so a few rerun rows can be passed after the folder they update.
+    """
     out: dict[str, dict[tuple[str, int], list[float]]] = {}
     for folder in folders:
         path = FsPath(folder) / "cases.csv"
         if not path.is_file():
             raise ValueError(f"--results {folder!r}: no cases.csv there (a coordpf bench "
                              "results folder holds one)")
+        here: dict[str, dict[tuple[str, int], list[float]]] = {}
         with open(path, newline="") as fh:
             for row in csv.DictReader(fh):
                 key = (row["scenario"], int(row["case"]))
-                out.setdefault(row["policy"], {}).setdefault(key, []).append(float(row[METRIC]))
+                here.setdefault(row["policy"], {}).setdefault(key, []).append(float(row[METRIC]))
+        for policy, runs in here.items():
+            out.setdefault(policy, {}).update(runs)
     return out
 
 
@@ -233,7 +240,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.headroom", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--results", action="append", required=True, metavar="DIR",
-                   help="a coordpf bench results folder (repeatable)")
+                   help="a coordpf bench results folder (repeatable; a later folder's rows "
+                        "replace an earlier one's for the same policy, scenario and case)")
     p.add_argument("--row", action="append", required=True, metavar="DISPLAY=LABEL",
                    help="a row: display name and bench policy label (repeatable, in order; "
                         "the paper's law is label lyapunov, ILOS ilos)")

@@ -49,6 +49,20 @@ def test_headroom_pairs_cases_and_picks_the_best_learned(tmp_path: Path) -> None
     assert "| s | 4 |" in (out / "headroom.md").read_text()
 
 
+def test_a_later_folder_replaces_the_rows_it_reruns(tmp_path: Path) -> None:
+    from benchmarks.headroom import read_cases
+    _write(tmp_path / "a", [("lyapunov", "s", 0, 1.0), ("lyapunov", "s", 1, 2.0),
+                            ("tuned", "s", 0, 3.0), ("tuned", "s", 1, 4.0),
+                            ("group", "s", 0, 5.0), ("group", "s", 0, 7.0)])
+    # the rerun holds case 1 of "tuned" only: case 0 and the other policies stay
+    _write(tmp_path / "b", [("tuned", "s", 1, 0.5)])
+    cases = read_cases([str(tmp_path / "a"), str(tmp_path / "b")])
+    assert cases["tuned"] == {("s", 0): [3.0], ("s", 1): [0.5]}
+    assert cases["lyapunov"] == {("s", 0): [1.0], ("s", 1): [2.0]}
+    # the runs of a group within one folder are kept side by side
+    assert cases["group"] == {("s", 0): [5.0, 7.0]}
+
+
 def test_headroom_refuses_unknown_labels_and_folders(tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     _write(tmp_path / "a", [("lyapunov", "s", 0, 1.0)])
