@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.headroom import main
+from benchmarks.headroom import main, read_cases
 
 
 def _write(folder: Path, rows: list[tuple[str, str, int, float]]) -> None:
@@ -50,7 +50,6 @@ def test_headroom_pairs_cases_and_picks_the_best_learned(tmp_path: Path) -> None
 
 
 def test_a_later_folder_replaces_the_rows_it_reruns(tmp_path: Path) -> None:
-    from benchmarks.headroom import read_cases
     _write(tmp_path / "a", [("lyapunov", "s", 0, 1.0), ("lyapunov", "s", 1, 2.0),
                             ("tuned", "s", 0, 3.0), ("tuned", "s", 1, 4.0),
                             ("group", "s", 0, 5.0), ("group", "s", 0, 7.0)])
